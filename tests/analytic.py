@@ -20,6 +20,14 @@ def quadratic(a: Any, b: Any, x: Any, y: Any, offset: float = 0.0) -> dict[str, 
     return {"f": f, "g": x + y}
 
 
+def quadratic_forecast(a: Any, b: Any, later: Any, x: Any, y: Any) -> dict[str, Any]:
+    """:func:`quadratic` with a condition ``later`` it never reads (a forecast beyond the
+    objective's window); records the calls' ``later`` values to show where it was evaluated."""
+    out = quadratic(a, b, x, y)
+    out["later_seen"] = np.broadcast_to(np.asarray(later, dtype=float), np.shape(out["f"]))
+    return out
+
+
 def quadratic_scalar(a: float, b: float, x: float, y: float) -> dict[str, float]:
     """Scalar version of :func:`quadratic`; raises at a = 3 (a failing simulation)."""
     if a == 3:

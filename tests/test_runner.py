@@ -152,3 +152,64 @@ def test_automatic_chunks_bound_what_a_kill_loses(quad_problem):
     slow = _chunk_size_for(0.5, quad_problem)  # a 0.5 s simulation
     assert slow == max(1, int(CHUNK_SECONDS // (0.5 * 100)))
     assert _chunk_size_for(60.0, quad_problem) == 1
+
+
+def _forecast_problem(affects_optimum: bool) -> Problem:
+    from lookupmpc import Condition, Control, OptimizerSettings
+
+    return Problem(
+        name="forecast",
+        conditions=(
+            Condition("a", tuple(range(4)), "1"),
+            Condition("later", (0.0, 5.0, 10.0), "degC", affects_optimum=affects_optimum),
+            Condition("b", tuple(range(3)), "1"),
+        ),
+        controls=(
+            Control("x", -1.0, 2.0, initial=0.5, step=0.5, units="1"),
+            Control("y", -1.0, 1.0, initial=0.0, step=0.5, units="1"),
+        ),
+        model=PythonModel(
+            "analytic:quadratic_forecast", outputs={"f": "1", "g": "1", "later_seen": "degC"}
+        ),
+        objective="f",
+        outputs=("g", "later_seen"),
+        optimizer=OptimizerSettings(number_of_step_reduction=6),
+    )
+
+
+def test_condition_without_effect_is_solved_once_and_copied(tmp_path):
+    """affects_optimum = false: optimized at the axis's first value only, copied along it."""
+    every = lookupmpc.solve(_forecast_problem(True), executor=1).dataset
+    path = tmp_path / "copied.sqlite"
+    problem = _forecast_problem(False)
+    copied = lookupmpc.solve(problem, executor=1, store=path).dataset
+    assert copied.sizes == every.sizes  # the axis stays in the table
+    np.testing.assert_array_equal(copied["later"].values, [0.0, 5.0, 10.0])
+    for var in ("x", "y", "f", "g", "status"):
+        np.testing.assert_array_equal(copied[var].values, every[var].values)
+    # the model only ever saw the first value; the copies cost no evaluation
+    assert np.all(copied["later_seen"].values == 0.0)
+    assert (copied["nfev"].isel(later=0).values > 0).all()
+    assert (copied["nfev"].isel(later=slice(1, None)).values == 0).all()
+    assert copied.attrs["distinct_points"] == 12 and copied.attrs["problem_hash"] == problem.hash()
+    with ResultStore(path, read_only=True) as db:
+        info = db.status()
+    assert info["points"] == 12 and info["grid_points"] == 12 and info["eta_seconds"] is None
+    # a rerun reads every distinct point from the store
+    again = lookupmpc.solve(problem, executor=1, store=path)
+    assert again.dataset.attrs["from_store"] == 12
+    np.testing.assert_array_equal(again.dataset["x"].values, copied["x"].values)
+
+
+def test_affects_optimum_is_in_the_spec_and_the_hash_of_other_specs_is_unchanged():
+    on, off = _forecast_problem(True), _forecast_problem(False)
+    assert "affects_optimum" not in on.to_json()
+    assert on.hash() != off.hash()
+    back = Problem.from_dict(off.to_dict())
+    assert back.copied_dims == ("later",) and back.hash() == off.hash()
+    from lookupmpc import SpecError
+
+    spec = off.to_dict()
+    spec["conditions"][1]["affects_optimum"] = "no"
+    with pytest.raises(SpecError, match=r"conditions\['later'\]\.affects_optimum: expected true"):
+        Problem.from_dict(spec)

@@ -27,6 +27,8 @@ TOML layout::
     start = 0
     stop = 30
     step = 2                            # or: values = [0, 2, 4]
+    # affects_optimum = false           # e.g. a forecast beyond the objective's window:
+                                        # solved at the first value, copied along the axis
 
     [[controls]]
     name = "u_shading"
@@ -137,12 +139,20 @@ class Condition:
         CF-style units, e.g. ``"degC"``, ``"W m-2"``.
     long_name : str
         Human-readable description for plots and NetCDF attrs.
+    affects_optimum : bool
+        ``False`` declares that the optimum cannot depend on this condition, e.g. a forecast
+        of weather after the objective's window ends (the slab case's day 2, dissertation
+        Table 5): :func:`lookupmpc.solve` optimizes only at the axis's first value and copies
+        the optima along the axis, which stays in the table as a condition (its copies have
+        ``nfev`` 0). Declaring it wrongly gives a wrong table: check it once with
+        ``affects_optimum = true`` on a small grid.
     """
 
     name: str
     values: tuple[float, ...]
     units: str = ""
     long_name: str = ""
+    affects_optimum: bool = True
 
     def __post_init__(self) -> None:
         where = f"conditions[{self.name!r}]" if isinstance(self.name, str) else "conditions"
@@ -150,10 +160,21 @@ class Condition:
         object.__setattr__(self, "values", _increasing(self.values, f"{where}.values"))
         object.__setattr__(self, "units", _string(self.units, f"{where}.units"))
         object.__setattr__(self, "long_name", _string(self.long_name, f"{where}.long_name"))
+        if not isinstance(self.affects_optimum, bool):
+            raise SpecError(
+                f"{where}.affects_optimum: expected true or false, got {self.affects_optimum!r}"
+            )
 
     @classmethod
     def from_range(
-        cls, name: str, start: float, stop: float, step: float, units: str = "", long_name: str = ""
+        cls,
+        name: str,
+        start: float,
+        stop: float,
+        step: float,
+        units: str = "",
+        long_name: str = "",
+        affects_optimum: bool = True,
     ) -> Condition:
         """Grid ``start, start + step, ..., <= stop`` (``stop`` included when on the step)."""
         where = f"conditions[{name!r}]"
@@ -163,29 +184,40 @@ class Condition:
             _number(step, f"{where}.step"),
             where,
         )
-        return cls(name, values, units, long_name)
+        return cls(name, values, units, long_name, affects_optimum)
 
     @property
     def array(self) -> NDArray[np.float64]:
         return np.asarray(self.values, dtype=float)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "name": self.name,
             "units": self.units,
             "long_name": self.long_name,
             "values": list(self.values),
         }
+        if not self.affects_optimum:  # written only when set: other specs keep their hash
+            out["affects_optimum"] = False
+        return out
 
     @classmethod
     def from_dict(cls, table: Mapping[str, Any], index: int = 0) -> Condition:
         where = f"conditions[{index}]"
-        _check_keys(table, {"name", "units", "long_name", "values", "start", "stop", "step"}, where)
+        _check_keys(
+            table,
+            {"name", "units", "long_name", "values", "start", "stop", "step", "affects_optimum"},
+            where,
+        )
         if "name" not in table:
             raise SpecError(f"{where}.name: missing")
         name = _name(table["name"], f"{where}.name")
         where = f"conditions[{name!r}]"
-        extra = {"units": table.get("units", ""), "long_name": table.get("long_name", "")}
+        extra = {
+            "units": table.get("units", ""),
+            "long_name": table.get("long_name", ""),
+            "affects_optimum": table.get("affects_optimum", True),
+        }
         has_range = any(k in table for k in ("start", "stop", "step"))
         if "values" in table and has_range:
             raise SpecError(f"{where}: give either values or start/stop/step, not both")
@@ -476,6 +508,24 @@ class Problem:
     def n_points(self) -> int:
         """Number of grid points."""
         return math.prod(self.shape)
+
+    @property
+    def copied_dims(self) -> tuple[str, ...]:
+        """Conditions declared ``affects_optimum = false`` (solved once, copied along)."""
+        return tuple(c.name for c in self.conditions if not c.affects_optimum)
+
+    def distinct_problem(self) -> Problem:
+        """The problem over the points that are optimized: copied axes at their first value.
+
+        The problem itself when no condition is declared ``affects_optimum = false``.
+        """
+        if not self.copied_dims:
+            return self
+        conditions = tuple(
+            c if c.affects_optimum else dataclasses.replace(c, values=c.values[:1])
+            for c in self.conditions
+        )
+        return dataclasses.replace(self, conditions=conditions)
 
     @property
     def control_names(self) -> tuple[str, ...]:

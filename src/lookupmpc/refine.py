@@ -361,6 +361,8 @@ def candidates(
     spacing = dict(min_spacing or {})
     plant_cost = _plant_cost(problem) if criterion == "plant" else None
     for j, cond in enumerate(problem.conditions):
+        if not cond.affects_optimum:  # its lines would be copies: nothing to gain
+            continue
         cost = problem.n_points // len(cond.values)
         if budget is not None and problem.n_points + cost > budget:
             continue

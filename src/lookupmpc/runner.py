@@ -370,6 +370,9 @@ def solve(
         db = store
     else:
         db = ResultStore(store, problem_hash, problem.to_json(), restart=restart)
+    # The store belongs to the whole problem; only the distinct points are optimized (axes
+    # declared affects_optimum = false at their first value) and copied along afterwards.
+    full, problem = problem, problem.distinct_problem()
     from_store = 0
     try:
         grid = problem.grid_conditions(np.arange(problem.n_points, dtype=np.intp))
@@ -417,6 +420,8 @@ def solve(
         if own_store and db is not None:
             db.close()
     table = _build_table(problem, acc)
+    if full is not problem:
+        table = _copy_along(table, full)
     attrs = dict(table.dataset.attrs)
     attrs["solve_seconds"] = time.perf_counter() - t_start
     attrs["from_store"] = from_store
@@ -699,6 +704,34 @@ def _build_table(problem: Problem, acc: _Accumulator) -> LookupTable:
                 )
         ds.attrs["discrete_controls"] = json.dumps([names[j] for j in index])
     return LookupTable(ds)
+
+
+def _copy_along(table: LookupTable, full: Problem) -> LookupTable:
+    """The distinct points' table copied along the axes declared ``affects_optimum = false``.
+
+    The copies carry the optimum of the point at the axis's first value and ``nfev`` 0 (no
+    evaluation was spent on them); attrs ``distinct_points`` and ``copied_conditions``.
+    """
+    ds = table.dataset
+    copied = full.copied_dims
+    values = {c.name: c.array for c in full.conditions if c.name in copied}
+    out = ds.reindex(values, method="nearest")
+    for d in copied:
+        out[d].attrs.update(ds[d].attrs)
+    first = np.ones(full.shape, dtype=bool)
+    for axis, c in enumerate(full.conditions):
+        if c.name in copied:
+            shape = [1] * len(full.shape)
+            shape[axis] = len(c.values)
+            first &= (np.arange(len(c.values)) == 0).reshape(shape)
+    out["nfev"] = out["nfev"].where(first, 0).astype(ds["nfev"].dtype)
+    out.attrs.update(
+        spec=full.to_json(),
+        problem_hash=full.hash(),
+        distinct_points=int(table.dataset["nfev"].size),
+        copied_conditions=json.dumps(list(copied)),
+    )
+    return LookupTable(out)
 
 
 def _version() -> str:

@@ -306,7 +306,8 @@ class ResultStore:
             out["problem"] = data.get("problem", {}).get("name")
             n = 1
             for c in data.get("conditions", []):
-                n *= len(c.get("values", []))
+                # an axis the optimum does not depend on is solved at its first value only
+                n *= len(c.get("values", [])) if c.get("affects_optimum", True) else 1
                 dims.append(str(c.get("name")))
             out["grid_points"] = n
         elapsed = out["elapsed_seconds"]
