@@ -89,3 +89,28 @@ def test_small_solve_then_closed_loop_with_the_table():
         result["precool_setpoint"], 24.0
     ):
         assert kpis["hvac_kwh"] != kpis_base["hvac_kwh"]
+
+
+def test_the_spec_simulates_like_the_case_closed_loop():
+    """`lookupmpc simulate office.toml` (simulate_problem) equals office.closed_loop."""
+    from lookupmpc.exceptions import SpecError
+    from lookupmpc.simulate import simulate_problem
+
+    problem = office.problem()
+    via_spec = simulate_problem(problem, "baseline", period=("2021-07-17", "2021-07-19"))
+    direct = office.closed_loop(office.BaselineController(), period=("07-17", "07-19"))
+    assert via_spec.sizes["time"] == direct.sizes["time"] == 3
+    for var in ("cost", "hvac_kwh", "overheat_kh"):
+        np.testing.assert_allclose(via_spec[var].values, direct[var].values, rtol=1e-12)
+    for var in ("temp_max", "temp_range", "day_of_year"):  # the observed daily conditions
+        np.testing.assert_allclose(via_spec[var].values, direct[var].values)
+    kpis = lookupmpc.simulate.kpis(via_spec)
+    assert kpis["cost_cost"] == pytest.approx(float(direct["cost"].sum()))
+    assert kpis["tdis_overheating"] == pytest.approx(float(direct["overheat_kh"].sum()))
+
+    frame = office.disturbances(lookupmpc.weather.read_epw("chicago"))
+    hourly = frame.resample("1h").ffill()  # not one row per daily control step
+    with pytest.raises(SpecError, match="steps every 1 h; the EnergyPlus plant's step_hours is 24"):
+        simulate_problem(
+            problem, "baseline", disturbances=hourly, period=("2021-07-17", "2021-07-18")
+        )

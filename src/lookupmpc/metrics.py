@@ -16,6 +16,7 @@ output units                     KPI                           units of the KPI
 ``USD``                          ``cost_<name>`` (sum/step)    USD
 ``K`` (a deviation)              ``tdis_<name>`` (integral of  K h
                                  the absolute value)
+``K h`` (discomfort per step)    ``tdis_<name>`` (sum/step)    K h
 anything else (``%``, ``degC``)  ``mean_<name>`` (mean)        the output's units
 ================================ ============================= ==============================
 
@@ -62,6 +63,7 @@ _UNITS: dict[str, tuple[str, float, str, bool]] = {
     "USD/h": ("cost", 1.0, "USD", True),
     "USD": ("cost", 1.0, "USD", False),
     "K": ("tdis", 1.0, "K h", True),
+    "K h": ("tdis", 1.0, "K h", False),
 }
 
 #: Units of the fixed KPI columns.

@@ -7,7 +7,10 @@ from the optimization model (the facade plant has ``M = 0`` in eq. 18). Every pl
     observation = plant.reset(initial_state)          # the states at the start
     observation = plant.step(controls, disturbances)  # outputs and states after one step
 
-``observation`` maps names to floats: every output of the step and every state. A plant whose
+``observation`` maps names to floats: every output of the step and every state. A plant that
+runs a clock of its own (an EnergyPlus co-simulation over its weather file) may also offer
+``set_period(index)``: :func:`~lookupmpc.simulate.simulate` calls it with the simulated steps'
+times before ``reset``. A plant whose
 ``stateless`` is true has no states, so a whole year may be evaluated as one batch
 (:meth:`ModelPlant.evaluate_batch`); :func:`lookupmpc.simulate.simulate` uses that path only
 for such plants.

@@ -289,6 +289,10 @@ def simulate(
             {c: frame[c].to_numpy(dtype=float) for c in columns}, controls
         )
     else:
+        # A plant with a clock of its own (a co-simulation) is told which steps to run.
+        set_period = getattr(plant, "set_period", None)
+        if callable(set_period):
+            set_period(frame.index)
         states = plant.reset(initial_state)
         rows = frame.to_dict(orient="records")
         steps: list[dict[str, float]] = []

@@ -45,11 +45,14 @@ __all__ = [
     "IDF",
     "WEATHER",
     "BaselineController",
+    "baseline_rule",
     "closed_loop",
     "daily_conditions",
+    "disturbances",
     "kpis",
     "model_spec",
     "office_weather",
+    "plant",
     "problem",
     "study",
 ]
@@ -232,6 +235,7 @@ def problem(
         The TMY3 file whose days are rescaled (bundled name or path).
     """
     from ..models import model_from_spec
+    from ..scenario import Simulation
 
     conditions = (
         Condition("day_of_year", tuple(day_of_year), "d", "Day of year (sun, humidity)"),
@@ -251,6 +255,19 @@ def problem(
         outputs=("hvac_kwh", "hvac_peak_kwh", "peak_kw", "overheat_kh"),
         optimizer=optimizer
         or OptimizerSettings(poll="coordinate", mesh_size_divider=2, number_of_step_reduction=2),
+        # `lookupmpc simulate office.toml`: the co-simulation plant, daily steps, KPIs from
+        # the run's own meters; lookupmpc's bundled "chicago" is the same TMY3 file.
+        simulation=Simulation(
+            weather="chicago" if weather == WEATHER else weather,
+            disturbances="lookupmpc.cases.office:disturbances",
+            baseline="lookupmpc.cases.office:baseline_rule",
+            plant={
+                "class": "lookupmpc.cases.office:plant",
+                "parameters": {"step_hours": 24.0, "weather": weather},
+            },
+            kpis={"cost": "cost", "hvac": "hvac_kwh", "overheating": "overheat_kh"},
+            savings_kpi="cost_tot",
+        ),
     )
 
 
@@ -267,6 +284,70 @@ class BaselineController:
 
     def reset(self) -> None:
         """Nothing to reset."""
+
+
+def baseline_rule(**observation: float) -> dict[str, float]:
+    """The IDF's own control as a ``[simulation] baseline`` rule: both setpoints 24 °C."""
+    del observation
+    return {"precool_setpoint": 24.0, "peak_setpoint": 24.0}
+
+
+def disturbances(weather: Any) -> pd.DataFrame:
+    """The closed loop's disturbances: one row per day at 00:00 with the day's conditions.
+
+    The ``[simulation] disturbances`` function of the office: a perfect daily forecast of
+    ``day_of_year``, ``temp_max`` and ``temp_range`` from the weather file (the same values
+    as :func:`daily_conditions`); EnergyPlus itself runs on the file's hourly weather.
+
+    Parameters
+    ----------
+    weather : lookupmpc.weather.Weather
+        The hourly weather (:func:`lookupmpc.weather.read_epw`).
+    """
+    data = weather.data
+    n = len(data) // 24
+    t = data["temp_air"].to_numpy(dtype=float)[: n * 24].reshape(n, 24)
+    index = pd.DatetimeIndex(data.index[: n * 24 : 24])
+    return pd.DataFrame(
+        {
+            "day_of_year": index.day_of_year.to_numpy(dtype=float),
+            "temp_max": t.max(1),
+            "temp_range": t.max(1) - t.min(1),
+        },
+        index=index,
+    )
+
+
+def plant(
+    step_hours: float = 24.0, weather: str = WEATHER, period: tuple[str, str] = ("01-01", "12-31")
+) -> Any:
+    """The office as an EnergyPlus co-simulation plant (``[simulation.plant] class``).
+
+    One EnergyPlus run over the period with the real weather file; under
+    :func:`lookupmpc.simulate.simulate` the period is set from the simulated steps
+    (:meth:`EnergyPlusPlant.set_period`). Warm-up runs the IDF's own control (both setpoints
+    24 °C).
+
+    Parameters
+    ----------
+    step_hours : float
+        Control step. [h]
+    weather : str
+        EPW file of the run (``"bundled:NAME"`` or a path).
+    period : (str, str)
+        First and last day, ``("MM-DD", "MM-DD")``.
+    """
+    from ..models.energyplus import EnergyPlusModel, EnergyPlusPlant
+
+    spec = {k: v for k, v in model_spec(weather).items() if k != "type"}
+    spec["timeout"] = None
+    return EnergyPlusPlant(
+        EnergyPlusModel(**spec),
+        step_hours=step_hours,
+        period=period,
+        weather=weather,
+        warmup_controls={"precool_setpoint": 24.0, "peak_setpoint": 24.0},
+    )
 
 
 def closed_loop(
@@ -287,17 +368,7 @@ def closed_loop(
     xarray.Dataset
         Over ``time`` (hours since the period start): controls, conditions and outputs.
     """
-    from ..models.energyplus import EnergyPlusModel, EnergyPlusPlant
-
-    spec = {k: v for k, v in model_spec(weather).items() if k != "type"}
-    spec["timeout"] = None
-    plant = EnergyPlusPlant(
-        EnergyPlusModel(**spec),
-        step_hours=step_hours,
-        period=period,
-        weather=weather,
-        warmup_controls={"precool_setpoint": 24.0, "peak_setpoint": 24.0},
-    )
+    co_sim = plant(step_hours, weather, period)
     days = daily_conditions(weather)
     first = int(days.index[0])
     month, day = (int(x) for x in period[0].split("-"))
@@ -311,7 +382,7 @@ def closed_loop(
         seen.append(obs)
         return obs
 
-    ds = plant.run(controller, observe)
+    ds = co_sim.run(controller, observe)
     for key in ("day_of_year", "temp_max", "temp_range"):
         ds[key] = ("time", np.array([o[key] for o in seen[: ds.sizes["time"]]]))
     return ds

@@ -1697,6 +1697,41 @@ class EnergyPlusPlant:
     def states(self) -> tuple[str, ...]:
         return tuple(self._state_vars)
 
+    def set_period(self, index: Any) -> None:
+        """Run over the days of ``index`` (the simulated steps' times, one per control step).
+
+        Called by :func:`lookupmpc.simulate.simulate` before :meth:`reset`, so that a spec's
+        ``[simulation] period`` decides what EnergyPlus runs. The steps must be
+        ``step_hours`` apart, start at 00:00 and lie within one calendar year.
+        """
+        import pandas as pd
+
+        times = pd.DatetimeIndex(index)
+        if len(times) == 0:
+            raise SpecError("disturbances: no time steps for the EnergyPlus plant")
+        first, last = times[0], times[-1]
+        if first.hour or first.minute:
+            raise SpecError(
+                f"disturbances: the EnergyPlus plant's period starts at 00:00; the first step"
+                f" is at {first}"
+            )
+        if last.year != first.year:
+            raise SpecError(
+                f"disturbances: the EnergyPlus plant runs within one year; got {first.date()}"
+                f" to {last.date()}"
+            )
+        if len(times) > 1:
+            spacing = np.asarray((times[1:] - times[:-1]) / pd.Timedelta(hours=1), dtype=float)
+            if not np.allclose(spacing, self.step_hours):
+                raise SpecError(
+                    f"disturbances: steps every {float(np.median(spacing)):g} h; the EnergyPlus"
+                    f" plant's step_hours is {self.step_hours:g} (one row per control step)"
+                )
+        end = last + pd.Timedelta(hours=self.step_hours) - pd.Timedelta(seconds=1)
+        d0, _ = _parse_start(f"{first.month:02d}-{first.day:02d}", "plant.period[0]")
+        d1, _ = _parse_start(f"{end.month:02d}-{end.day:02d}", "plant.period[1]")
+        self.period = (d0, d1)
+
     @property
     def n_steps(self) -> int:
         """Control steps in the period."""
