@@ -38,7 +38,7 @@ from bench_robust import kinked3
 from bench_solve import batch_objective, within
 from lookupmpc.cases import facade
 from lookupmpc.optimize import OptimizerSettings, exhaustive_search
-from lookupmpc.warmstart import coarse_mask
+from lookupmpc.warmstart import STRIDES, coarse_mask
 
 
 def with_options(problem: lookupmpc.Problem, **options: bool) -> lookupmpc.Problem:
@@ -72,7 +72,7 @@ def report(
     nfev: NDArray[np.float64],
     seconds: float,
 ) -> None:
-    coarse = coarse_mask(problem.shape)
+    coarse = coarse_mask(problem.shape, STRIDES[0])
     print(
         f"  {label:28s}: {nfev.mean():6.1f} evaluations/point (coarse sub-grid"
         f" {nfev[coarse].mean():5.1f}, others {nfev[~coarse].mean():5.1f}),"

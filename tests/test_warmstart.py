@@ -30,21 +30,45 @@ def test_coarse_mask_takes_every_second_index_and_the_last() -> None:
     assert ws.coarse_mask((1,)).tolist() == [True]
 
 
-def test_warm_starts_interpolate_a_linear_optimum_exactly() -> None:
-    shape = (7, 4, 3)
-    idx = np.stack(np.unravel_index(np.arange(np.prod(shape)), shape), axis=1).astype(float)
-    truth = np.stack([0.1 * idx[:, 0] - 0.05 * idx[:, 1], 0.2 * idx[:, 2] + 0.01], axis=1)
-    coarse = ws.coarse_mask(shape)
-    solved = np.where(coarse[:, None], truth, np.nan)  # only the coarse points are known
-    rest = np.flatnonzero(~coarse)
-    x0, found = ws.warm_starts(shape, solved, rest, np.full(2, -5.0), np.full(2, 5.0))
+def test_phases_cover_the_grid_once_with_neighbours_solved_first() -> None:
+    shape = (9, 6, 5, 3)
+    n = int(np.prod(shape))
+    phases = ws.phases(shape)
+    ids = np.concatenate([ph.points for ph in phases])
+    assert np.array_equal(np.sort(ids), np.arange(n))  # every point exactly once
+    assert phases[0].coarser == 0 and all(ph.coarser > 0 for ph in phases[1:])
+    np.testing.assert_array_equal(phases[0].points, np.flatnonzero(ws.coarse_mask(shape, 4)))
+    # the stride-2 level comes before the rest, each grouped by its number of odd axes (the
+    # axis of 3 values is {0, 2} on both sub-grids: at most 3 odd axes on the stride-2 level)
+    assert [ph.coarser for ph in phases[1:]] == [4] * 3 + [2] * 4
+    idx = np.stack(np.unravel_index(np.arange(n), shape), axis=1).astype(float)
+    truth = np.stack([0.1 * idx[:, 0] - 0.05 * idx[:, 1], 0.2 * idx[:, 2] + 0.01 * idx[:, 3]], 1)
+    solved = np.full_like(truth, np.nan)
+    solved[phases[0].points] = truth[phases[0].points]
+    for ph in phases[1:]:
+        # only the points of earlier phases are known: each start is found, and exact for an
+        # optimum linear in the grid indices
+        x0, found = ws.warm_starts(
+            shape, solved, ph.points, np.full(2, -9.0), np.full(2, 9.0), ph.coarser
+        )
+        assert found.all()
+        np.testing.assert_allclose(x0, truth[ph.points], atol=1e-12)
+        solved[ph.points] = truth[ph.points]
+
+
+def test_warm_starts_leave_failed_neighbours_out() -> None:
+    shape = (5, 3)
+    solved = np.full((15, 1), np.nan)
+    at = {(0, 0): 1.0, (2, 0): 3.0, (0, 1): 5.0, (2, 1): np.nan}
+    for (i, j), v in at.items():
+        solved[np.ravel_multi_index((i, j), shape)] = v
+    point = np.array([np.ravel_multi_index((1, 0), shape), np.ravel_multi_index((1, 1), shape)])
+    x0, found = ws.warm_starts(shape, solved, point, np.zeros(1), np.full(1, 9.0), 2)
     assert found.all()
-    np.testing.assert_allclose(x0, truth[rest], atol=1e-12)
-    # a failed corner is left out: the start is the others' weighted mean, still finite
-    solved[0] = np.nan
-    x0, found = ws.warm_starts(shape, solved, np.array([1]), np.full(2, -5.0), np.full(2, 5.0))
-    assert found.all()
-    np.testing.assert_allclose(x0[0], truth[2], atol=1e-12)  # the only other corner of (1,0,0)
+    np.testing.assert_allclose(x0[:, 0], [2.0, 5.0])  # (1, 1): its only solved neighbour
+    solved[np.ravel_multi_index((0, 1), shape)] = np.nan
+    x0, found = ws.warm_starts(shape, solved, point[1:], np.zeros(1), np.full(1, 9.0), 2)
+    assert not found.any() and np.isnan(x0).all()
 
 
 def test_snap_to_mesh_stays_on_the_lattice_and_in_the_box() -> None:
@@ -62,8 +86,8 @@ def test_warm_settings_start_finer_and_keep_one_reduction() -> None:
     assert s.number_of_step_reduction == 6 - ws.WARM_LEVELS - ws.WARM_COARSER
     assert s.poll == ws.WARM_POLL and s.stall_search == "bundle"
     two = ws.warm_settings(OptimizerSettings(), 2)  # "auto": no stall search for 2 controls
-    assert two.number_of_step_reduction == 2 and two.poll == "diagonal"
-    assert two.stall_search == "none"
+    assert two.number_of_step_reduction == 6 - ws.WARM_LEVELS - ws.WARM_DROP
+    assert two.poll == "coordinate" and two.stall_search == "none"
     genopt = ws.warm_settings(OptimizerSettings(poll="coordinate", number_of_step_reduction=2), 3)
     assert genopt.number_of_step_reduction == 1 and genopt.poll == "coordinate"
     assert genopt.stall_search == "none"
@@ -83,7 +107,7 @@ def test_warm_solve_finds_the_argmin_with_fewer_evaluations(quad_problem) -> Non
     # two controls: no stall search; warm points stop at mesh step / 4**(8 - 2) = 0.5 / 4096
     np.testing.assert_allclose(ds["x"].values, a / 10, atol=0.5 / 4**6)
     np.testing.assert_allclose(ds["y"].values, b / 20, atol=0.5 / 4**6)
-    others = ~ws.coarse_mask(hot.shape).reshape(hot.shape)
+    others = ~ws.coarse_mask(hot.shape, ws.STRIDES[0]).reshape(hot.shape)
     assert ds["nfev"].values[others].mean() < 0.7 * ds_cold["nfev"].values[others].mean()
     # the coarse points are solved exactly as cold ones
     coarse = ~others
@@ -112,7 +136,7 @@ def test_resumed_warm_run_uses_the_stored_coarse_points(quad_problem, tmp_path, 
         with pytest.raises(KeyboardInterrupt):
             lookupmpc.solve(hot, executor=1, store=path)
     resumed = lookupmpc.solve(hot, executor=1, store=path)
-    assert resumed.dataset.attrs["from_store"] == int(ws.coarse_mask(hot.shape).sum())
+    assert resumed.dataset.attrs["from_store"] == int(ws.coarse_mask(hot.shape, 4).sum())
     for var in ("x", "y", "f", "nfev"):
         np.testing.assert_array_equal(resumed.dataset[var].values, reference[var].values)
 

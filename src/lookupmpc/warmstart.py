@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,8 +39,11 @@ if TYPE_CHECKING:
     from .problem import Problem
 
 __all__ = [
+    "STRIDES",
     "WARM_LEVELS",
+    "Phase",
     "coarse_mask",
+    "phases",
     "run_phases",
     "snap_to_mesh",
     "uses_warm_starts",
@@ -52,15 +55,31 @@ __all__ = [
 #: Coarse mesh levels a warm-started point skips: it starts at ``initial_mesh_size_exponent +
 #: WARM_LEVELS * mesh_size_exponent_increment`` (with the default divider 4: ``step / 16``).
 WARM_LEVELS = 2
-#: Finest mesh levels a warm-started point leaves out (its last mesh is ``WARM_COARSER``
-#: levels coarser than the cold search's: ``step / 64`` with the defaults; the stall search
-#: then refines). The coarse points keep the full refinement; see :func:`warm_settings`.
+#: Finest mesh levels a warm-started point leaves out when the stall search follows (its last
+#: mesh is ``WARM_COARSER`` levels coarser than the cold search's: ``step / 64`` with the
+#: defaults; the stall search then refines). Without the stall search it leaves out
+#: :data:`WARM_DROP` levels (``step / 256``). The coarse points keep the full refinement; see
+#: :func:`warm_settings`.
 WARM_COARSER = 3
+#: Finest mesh levels a warm-started point leaves out without the stall search.
+WARM_DROP = 2
 #: Poll of the warm-started points: GenOpt's coordinate directions (the stall search of the
-#: problem's settings, :mod:`lookupmpc.optimize.bundle`, still follows).
+#: problem's settings, :mod:`lookupmpc.optimize.bundle`, still follows where it is on).
 WARM_POLL = "coordinate"
-#: Sub-grid stride along each axis.
-STRIDE = 2
+#: Strides of the sub-grids, coarsest first (:func:`phases`): the stride-4 sub-grid is solved
+#: cold, the stride-2 one from it, then every point.
+STRIDES = (4, 2)
+#: Stride of the finest sub-grid that is not the grid itself.
+STRIDE = STRIDES[-1]
+
+
+class Phase(NamedTuple):
+    """One phase of :func:`run_phases`: its points and where their starts come from."""
+
+    #: Flat (C-order) ids of the grid points of the phase.
+    points: NDArray[np.intp]
+    #: Stride of the sub-grid of the neighbours the starts are read from; 0: cold starts.
+    coarser: int
 
 
 def uses_warm_starts(problem: Problem) -> bool:
@@ -120,65 +139,102 @@ def _bracket(size: int, stride: int) -> tuple[NDArray[np.intp], NDArray[np.intp]
     return lo, hi, weight
 
 
+def phases(shape: tuple[int, ...], strides: tuple[int, ...] = STRIDES) -> list[Phase]:
+    """The warm-start phases of a grid, in the order they are solved.
+
+    The coarsest sub-grid (:func:`coarse_mask` of ``strides[0]``) comes first, solved cold.
+    Then, for each finer stride ``s`` (the next ones of ``strides``, then 1), the points of the
+    ``s`` sub-grid not on the ``2 s`` one (the *level*), grouped by their number ``k`` of
+    *odd* axes (indices not on the coarser sub-grid of the level), ``k = 1 .. d``: a point's
+    neighbours along its odd axes on the coarser sub-grid have ``k - 1`` odd axes, so they are
+    solved in an earlier phase (a diamond-square order). Only the grid decides the phases.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        Grid shape.
+    strides : tuple of int
+        Strides of the sub-grids, coarsest first, each half the previous one (default
+        :data:`STRIDES`).
+
+    Returns
+    -------
+    list of Phase
+        Flat (C-order) point ids of each phase and the stride of the coarser sub-grid its
+        starts are read from (0 for the cold first phase). Every grid point is in one phase.
+    """
+    idx = np.unravel_index(np.arange(int(np.prod(shape))), shape)
+    solved = coarse_mask(shape, strides[0])
+    out = [Phase(np.flatnonzero(solved), 0)]
+    coarser = strides[0]
+    for stride in (*strides[1:], 1):
+        level = coarse_mask(shape, stride) & ~solved
+        odd = np.zeros(level.size, dtype=np.intp)
+        for axis, size in enumerate(shape):
+            odd += ~coarse_mask((size,), coarser)[idx[axis]]
+        for k in range(1, len(shape) + 1):
+            points = np.flatnonzero(level & (odd == k))
+            if points.size:
+                out.append(Phase(points, coarser))
+        solved |= level
+        coarser = stride
+    return out
+
+
 def warm_starts(
     shape: tuple[int, ...],
     solved_x: NDArray[np.float64],
     points: NDArray[np.intp],
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
-    stride: int = STRIDE,
+    coarser: int = STRIDES[-1],
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    """Starts of ``points``: the interpolated optima of the corners of their coarse cells.
+    """Starts of ``points`` from their solved neighbours on the ``coarser`` sub-grid.
 
-    The weights are those of multilinear interpolation in the grid *indices* (the axis values
-    do not matter); corners that failed (NaN) are left out and the weights of the others
-    renormalized.
+    Along each *odd* axis of a point (its index is not on the ``coarser`` sub-grid), the
+    linear interpolation, in grid indices, of the optima of its two neighbours there (the
+    bracketing indices on that sub-grid, the other indices unchanged); the start is the mean
+    over its odd axes. Failed neighbours (NaN) are left out and the weights of the others
+    renormalized. For an optimum linear in the grid indices the start is exact.
 
     Parameters
     ----------
     shape : tuple of int
         Grid shape.
     solved_x : ndarray, shape (prod(shape), m)
-        Optimal controls of the grid points; only the coarse points' rows are read (NaN:
-        failed or not solved).
+        Optimal controls of the grid points (NaN: failed or not solved yet); only the
+        neighbours' rows are read, which :func:`phases` solves before ``points``.
     points : ndarray of int
         Flat ids of the points to start.
     lower, upper : ndarray, shape (m,)
         Control bounds (the start is clipped to them).
-    stride : int
-        Sub-grid stride of :func:`coarse_mask`.
+    coarser : int
+        Stride of the sub-grid the neighbours are on.
 
     Returns
     -------
     x0 : ndarray, shape (len(points), m)
-        Starting points (NaN rows where every corner failed).
+        Starting points (NaN rows where every neighbour failed).
     found : ndarray of bool, shape (len(points),)
         Where a start was found.
     """
     points = np.asarray(points, dtype=np.intp)
     m = solved_x.shape[1]
-    idx = np.unravel_index(points, shape)
-    brackets = [_bracket(size, stride) for size in shape]
+    idx = np.stack(np.unravel_index(points, shape)) if points.size else np.zeros((len(shape), 0))
+    idx = idx.astype(np.intp)
     total = np.zeros((points.size, m))
     wsum = np.zeros(points.size)
-    d = len(shape)
-    for corner in range(1 << d):
-        corner_idx = []
-        weight = np.ones(points.size)
-        for axis in range(d):
-            lo, hi, w = brackets[axis]
-            i = idx[axis]
-            if corner >> axis & 1:
-                corner_idx.append(hi[i])
-                weight = weight * w[i]
-            else:
-                corner_idx.append(lo[i])
-                weight = weight * (1.0 - w[i])
-        flat = np.ravel_multi_index(tuple(corner_idx), shape)
-        x = solved_x[flat]
-        ok = np.all(np.isfinite(x), axis=1) & (weight > 0)
-        total[ok] += weight[ok, None] * x[ok]
-        wsum[ok] += weight[ok]
+    for axis, size in enumerate(shape):
+        i = idx[axis]
+        odd = ~coarse_mask((size,), coarser)[i]
+        lo, hi, w = _bracket(size, coarser)
+        for neighbour, weight in ((lo[i], 1.0 - w[i]), (hi[i], w[i])):
+            at = idx.copy()
+            at[axis] = neighbour
+            x = solved_x[np.ravel_multi_index(tuple(at), shape)]
+            ok = odd & np.all(np.isfinite(x), axis=1) & (weight > 0)
+            total[ok] += weight[ok, None] * x[ok]
+            wsum[ok] += weight[ok]
     found = wsum > 0
     x0 = np.full((points.size, m), np.nan)
     x0[found] = np.clip(total[found] / wsum[found, None], lower, upper)
@@ -188,24 +244,25 @@ def warm_starts(
 def warm_settings(settings: OptimizerSettings, m: int) -> OptimizerSettings:
     """Settings of a warm-started point of a problem with ``m`` controls.
 
-    It starts :data:`WARM_LEVELS` mesh levels finer than a cold start. With the stall search
-    (:mod:`lookupmpc.optimize.bundle`; ``"auto"`` resolved for ``m``) it polls
-    :data:`WARM_POLL` and stops :data:`WARM_COARSER` levels earlier, leaving the precision to
-    the stall search; without it, it polls ``"diagonal"`` and stops two levels earlier. At
-    least one reduction is kept. Measured with ``benchmarks/bench_warmstart.py``.
+    It starts :data:`WARM_LEVELS` mesh levels finer than a cold start and polls
+    :data:`WARM_POLL` (GenOpt's coordinate directions: from a start next to the optimum, the
+    diagonal and rotated polls cost evaluations without finding more on the facade case).
+    With the stall search (:mod:`lookupmpc.optimize.bundle`; ``"auto"`` resolved for ``m``)
+    it stops :data:`WARM_COARSER` levels earlier, leaving the precision to the stall search;
+    without it :data:`WARM_DROP` levels earlier. At least one reduction is kept. Measured
+    with ``benchmarks/bench_warmstart.py``.
     """
     stall = stall_search_of(settings, m)
     n_red = settings.number_of_step_reduction
     skip = min(WARM_LEVELS, max(n_red - 1, 0))
-    coarser = WARM_COARSER if stall == "bundle" else 2
+    coarser = WARM_COARSER if stall == "bundle" else WARM_DROP
     drop = min(coarser, max(n_red - skip - 1, 0))
-    poll = WARM_POLL if stall == "bundle" or settings.poll == "coordinate" else "diagonal"
     return dataclasses.replace(
         settings,
         initial_mesh_size_exponent=settings.initial_mesh_size_exponent
         + skip * settings.mesh_size_exponent_increment,
         number_of_step_reduction=n_red - skip - drop,
-        poll=poll,
+        poll=WARM_POLL,
         stall_search=stall,
     )
 
@@ -239,23 +296,37 @@ def run_phases(
     if not uses_warm_starts(problem):
         run(problem, executor, db, acc, values, todo, keys, chunk_size, progress)
         return
-    coarse = coarse_mask(problem.shape)
-    first = todo[coarse[todo]]
-    rest = todo[~coarse[todo]]
-    if first.size:
-        run(problem, executor, db, acc, values, first, keys, chunk_size, progress)
-    if not rest.size:
-        return
     bounds = problem.bounds()
-    x0, found = warm_starts(problem.shape, acc.x, rest, bounds.lower, bounds.upper)
-    if not found.all():  # every corner failed: a cold start
-        x0[~found] = bounds.initial
     warm = warm_settings(problem.optimizer, len(problem.controls))
     spacing = bounds.step / float(warm.mesh_size_divider) ** warm.initial_mesh_size_exponent
-    x0 = snap_to_mesh(x0, bounds.initial, spacing, bounds.lower, bounds.upper)
-    starts = np.full((values.shape[0], x0.shape[1]), np.nan)
-    starts[rest] = x0  # the rows not in rest are never read
-    run(problem, executor, db, acc, with_starts(values, starts), rest, keys, chunk_size, progress)
+    pending = np.zeros(values.shape[0], dtype=bool)
+    pending[todo] = True
+    for phase in phases(problem.shape):
+        points = phase.points[pending[phase.points]]  # stored points count as solved
+        if not points.size:
+            continue
+        if not phase.coarser:
+            run(problem, executor, db, acc, values, points, keys, chunk_size, progress)
+            continue
+        x0, found = warm_starts(
+            problem.shape, acc.x, points, bounds.lower, bounds.upper, phase.coarser
+        )
+        if not found.all():  # every neighbour failed: a cold start
+            x0[~found] = bounds.initial
+        x0 = snap_to_mesh(x0, bounds.initial, spacing, bounds.lower, bounds.upper)
+        starts = np.full((values.shape[0], x0.shape[1]), np.nan)
+        starts[points] = x0  # the rows not in points are never read
+        run(
+            problem,
+            executor,
+            db,
+            acc,
+            with_starts(values, starts),
+            points,
+            keys,
+            chunk_size,
+            progress,
+        )
 
 
 def snap_to_mesh(
