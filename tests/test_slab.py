@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lookupmpc.cases import CASES, STUDIES, slab
+from lookupmpc.cases import CASES, STUDIES, slab, slab_study
 from lookupmpc.control import LookupController
 from lookupmpc.optimize.base import OptimizerSettings
 
@@ -111,3 +111,29 @@ def test_one_week_closed_loop(table):
     # charging the slab improves comfort over never charging
     assert look["kpis"]["mean_ppd"] < off["kpis"]["mean_ppd"] - 1.0
     assert base["kpis"]["mean_ppd"] < off["kpis"]["mean_ppd"] - 1.0
+
+
+def test_mpc3_replays_the_closed_loops_history():
+    # two nights: MPC3's model runs from the closed loop's first day with the true weather and
+    # the charge MPC3 applied the night before, so at each 21:00 its states are the plant's
+    ctrl = slab_study.Mpc3()
+    res = slab.closed_loop(ctrl, period=("07-15", "07-16"))
+    d = res["decisions"]
+    assert len(d) == len(ctrl.nights) == 2
+    assert [h[1:] for h in ctrl.history] == list(zip(d["start"], d["length"], strict=True))
+    for night, (_, row) in zip(ctrl.nights, d.iterrows(), strict=True):
+        assert night["temp_floor_decision"] == pytest.approx(row["temp_floor"], abs=0.01)
+        zone = row["temp_floor"] + row["dtemp_zone"]
+        assert night["temp_zone_decision"] == pytest.approx(zone, abs=0.01)
+        assert 0.0 <= night["length"] <= 10.0 and np.isfinite(night["ppd"])
+    assert ctrl.history[0][2] > 1.0  # the first night charged: the history matters
+    # the second night's model without the first night's charge starts from another state
+    day, _, _ = ctrl.history[1]
+    bare = slab_study.mpc3_problem([], day, first_day=ctrl.history[0][0])
+    try:
+        ev = bare.model.evaluate({"day_of_year": np.array([float(day)])},
+                                 {"start": np.array([0.0]), "length": np.array([0.0])})  # fmt: skip
+    finally:
+        bare.model.close()
+    assert not ev.errors
+    assert ev.outputs["temp_floor_decision"][0] > ctrl.nights[1]["temp_floor_decision"] + 0.2

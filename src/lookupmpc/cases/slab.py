@@ -48,8 +48,10 @@ from ..optimize.base import OptimizerSettings
 from ..problem import Condition, Control, Problem
 
 __all__ = [
+    "AVAILABILITY",
     "CONTROLS",
     "DATA_DIR",
+    "DAY2",
     "IDF",
     "TABLE5",
     "TABLE5_DISSERTATION",
@@ -57,13 +59,16 @@ __all__ = [
     "Basecase1",
     "Basecase2",
     "ConstantController",
+    "charge_actuators",
     "closed_loop",
     "grid_axes",
     "kpis",
     "model_inputs",
     "model_spec",
+    "ppd_outputs",
     "problem",
     "slab_weather",
+    "solve_table",
 ]
 
 DATA_DIR = Path(__file__).parent / "data" / "slab"
@@ -78,7 +83,11 @@ EAST_FLOOR = ["Surface Inside Face Temperature", "Zn002:Flr001"]
 EAST_AIR = ["Zone Mean Air Temperature", "EAST ZONE"]
 PPD = ["Zone Thermal Comfort Fanger Model PPD", "EAST ZONE"]
 OCCUPIED = ["People Occupant Count", "EAST ZONE", ">", 0]
+#: The radiant floors' availability (1 inside a charge window, 0 outside).
+AVAILABILITY = ["Schedule:Compact", "Schedule Value", "RadiantSysAvailSched"]
 _SCHED = "Schedule:Compact"
+#: The forecast of day 2: after the objective's window (declared ``affects_optimum = false``).
+DAY2 = ("day2_max", "day2_range")
 
 #: Table 5 of the dissertation as printed (its step sizes for the floor and range rows are
 #: garbled; these are the ones that give its 2880 points: 4 x 4 x 5 x 4 x 3 x 3).
@@ -171,11 +180,12 @@ def model_inputs(**conditions: Any) -> dict[str, Any]:
     return out
 
 
-def _charge_actuators(start: str = "start", length: str = "length") -> list[dict[str, Any]]:
-    """Radiant floors forced on in the window, off outside (timestep resolution)."""
+def charge_actuators(start: str = "start", length: str = "length") -> list[dict[str, Any]]:
+    """Radiant floors forced on in the window ``[start, start + length)`` (expressions of the
+    inputs [h]), off outside, at the timestep's resolution (``partial = "nearest"``)."""
     win = {"start": start, "length": length, "partial": "nearest"}
     return [
-        {"actuator": [_SCHED, "Schedule Value", "RadiantSysAvailSched"], "value": 1.0,
+        {"actuator": list(AVAILABILITY), "value": 1.0,
          "otherwise": 0.0, **win},
         {"actuator": [_SCHED, "Schedule Value", "Radiant Heating Setpoints"], "value": 0.0,
          **win},
@@ -184,7 +194,10 @@ def _charge_actuators(start: str = "start", length: str = "length") -> list[dict
     ]  # fmt: skip
 
 
-def _ppd_outputs(start: float | None, length: float | None) -> dict[str, Any]:
+def ppd_outputs(start: float | None, length: float | None) -> dict[str, Any]:
+    """The objective ``ppd`` (mean occupied PPD of the East zone [%]), ``ppd_max`` and
+    ``temp_air_occupied`` [°C], over ``[start, start + length)`` hours after the horizon start
+    (``None``: each reduction's whole span)."""
     win = {} if start is None else {"start": start, "length": length}
     return {
         "ppd": {"variable": PPD, "reduce": "mean", "where": OCCUPIED, "units": "%", **win},
@@ -242,9 +255,9 @@ def model_spec(
         "day_of_week": FIRST_WEEKDAY,
         "horizon": horizon,
         "isolate": isolate,
-        "actuators": _charge_actuators(),
+        "actuators": charge_actuators(),
         "initialization": init,
-        "outputs": _ppd_outputs(3.0, 24.0),
+        "outputs": ppd_outputs(3.0, 24.0),
     }
     if warmup_days is not None:
         spec["warmup_days"] = warmup_days
@@ -278,9 +291,13 @@ def problem(
     from ..models import model_from_spec
 
     axes = dict(axes or TABLE5)
+    # day 2 lies after the objective's window: declared not to affect the optimum, so a
+    # solve optimizes the first day-2 values only and copies the optima along (see solve_table)
     conditions = tuple(
-        Condition(name, tuple(float(x) for x in axes[name]), *_UNITS[name]) for name in TABLE5
-    )
+        Condition(name, tuple(float(x) for x in axes[name]), *_UNITS[name],
+                  affects_optimum=name not in DAY2)
+        for name in TABLE5
+    )  # fmt: skip
     opt = optimizer or OptimizerSettings(
         poll="coordinate",
         mesh_size_divider=2,
@@ -436,7 +453,7 @@ def closed_loop(
     spec = {k: v for k, v in model_spec().items()
             if k not in ("type", "initialization", "weather_inputs", "weather_base")}  # fmt: skip
     spec.update(weather=weather, timeout=None, start=f"{period[0]} 00:00", horizon=24.0,
-                outputs=_ppd_outputs(None, None))  # fmt: skip
+                outputs=ppd_outputs(None, None))  # fmt: skip
     spec.pop("day_of_week", None)
     spec.pop("warmup_days", None)
     plant = EnergyPlusPlant(
@@ -500,7 +517,6 @@ def kpis(hourly: Any, decisions: pd.DataFrame | None = None) -> dict[str, float]
 
 
 # ---------------------------------------------------------------------------- solving
-DAY2 = ("day2_max", "day2_range")
 
 
 def solve_table(problem_: Problem | None = None, executor: Any = 2, **solve_options: Any) -> Any:
@@ -510,40 +526,26 @@ def solve_table(problem_: Problem | None = None, executor: Any = 2, **solve_opti
     simulation day 2's weather cannot change it: every point differs from its day-2
     neighbours only in weather the run never reaches (with the default 27 h horizon it is not
     even simulated; with 48 h it is simulated after the objective ends, tested identical).
-    The 4-D sub-grid at the first day-2 values is solved (320 of Table 5's 2880 points) and
-    its optima are copied along the day-2 axes, which stay in the table as conditions.
+    :func:`problem` declares the day-2 conditions ``affects_optimum = false``, so
+    :func:`lookupmpc.solve` (and ``lookupmpc solve`` on the spec of ``lookupmpc init slab``)
+    optimizes the 4-D sub-grid at the first day-2 values (320 of Table 5's 2880 points) and
+    copies its optima along the day-2 axes, which stay in the table as conditions.
 
     Parameters
     ----------
     problem_ : Problem, optional
         Default :func:`problem`.
     executor : int or executor
-        Passed to :func:`lookupmpc.solve`.
+        Passed to :func:`lookupmpc.solve`, as are ``solve_options`` (``store``, ...).
 
     Returns
     -------
     LookupTable
         Over all six conditions; attrs ``distinct_points`` (optimized) and ``points``.
     """
-    import dataclasses
-
     from ..runner import solve
-    from ..table import LookupTable
 
     prob = problem_ or problem()
-    sub_conditions = tuple(
-        dataclasses.replace(c, values=c.values[:1]) if c.name in DAY2 else c
-        for c in prob.conditions
-    )
-    sub = dataclasses.replace(prob, conditions=sub_conditions)
-    table = solve(sub, executor=executor, **solve_options)
-    ds = table.dataset
-    full = {c.name: np.asarray(c.values, dtype=float) for c in prob.conditions}
-    out = ds.reindex({d: full[d] for d in DAY2}, method="nearest")
-    for d in DAY2:
-        out[d].attrs.update(ds[d].attrs)
-    out.attrs.update(ds.attrs)
-    out.attrs["spec"] = prob.to_json()
-    out.attrs["distinct_points"] = int(np.prod(sub.shape))
-    out.attrs["points"] = int(np.prod(prob.shape))
-    return LookupTable(out)
+    table = solve(prob, executor=executor, **solve_options)
+    table.dataset.attrs["points"] = int(prob.n_points)
+    return table

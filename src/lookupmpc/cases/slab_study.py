@@ -10,9 +10,12 @@ true San Francisco TMY3 weather, decisions at 21:00):
   observed, not interpolated, conditions);
 * ``full_charge``, ``no_charge``: references (10 h from 21:00 every night; never);
 * ``mpc2``: online MPC with the true hourly weather (the TMY3 file itself from the decision
-  day on; the initial states still from the initialization day).
-
-MPC3 (initial state from a 7-day history) is not implemented.
+  day on; the initial states still from the initialization day);
+* ``mpc3``: online MPC with the true hourly weather whose initial state comes from a 7-day
+  history instead of the initialization day (dissertation section 5.2.1: "a 7-day
+  initialization horizon with historical weather and control values"): every evaluation runs
+  EnergyPlus from 7 days before the decision with the TMY3 weather and the charges the
+  controller itself applied on the previous nights (:class:`Mpc3`, :func:`mpc3_problem`).
 """
 
 from __future__ import annotations
@@ -20,21 +23,27 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..exceptions import ModelError, SpecError
 from . import slab
 
-__all__ = ["DISSERTATION", "mpc2_problem", "run_study"]
+__all__ = ["DISSERTATION", "HISTORY_DAYS", "Mpc3", "mpc2_problem", "mpc3_problem", "run_study"]
 
 #: Mean summer occupied PPD of the East zone [%], dissertation Tables 6-7.
 DISSERTATION = {"basecase1": 11.71, "basecase2": 11.12, "lookup": 10.84, "mpc1": 10.33,
                 "mpc2": 10.26, "mpc3": 10.24}  # fmt: skip
 #: A solved table is looked for here when none is given (``lookupmpc study slab-summer``).
 TABLE_ENV = "LOOKUPMPC_SLAB_TABLE"
+#: MPC3's history: days simulated before the decision's 21:00 (dissertation section 5.2.1).
+HISTORY_DAYS = 7
+#: Occupied hours of the East zone on weekdays (``BLDG SCH 1``): MPC3's objective window on
+#: every day, since its model keeps the true calendar, whose weekend days have no occupants. [h]
+OCCUPIED_HOURS = (6.0, 18.0)
 
 
 def mpc2_problem(weather: str = slab.WEATHER) -> Any:
@@ -64,6 +73,176 @@ def mpc2_problem(weather: str = slab.WEATHER) -> Any:
     )
 
 
+def mpc3_problem(
+    history: Sequence[tuple[float, float, float]],
+    decision_day: int,
+    first_day: int | None = None,
+    weather: str = slab.WEATHER,
+    days: int = HISTORY_DAYS,
+) -> Any:
+    """MPC3's problem for one night: the true weather and the closed loop's own history.
+
+    The model has no initialization period: EnergyPlus runs from 00:00 of the day ``days``
+    before the decision (or of ``first_day``, the closed loop's first day, if that is later:
+    before it the plant itself has only its warm-up) with the TMY3 file and the IDF's own
+    calendar, as the co-simulation plant does, and replays the charges applied on the previous
+    nights; the candidate charge starts at the decision's 21:00 and the objective is the next
+    day's mean PPD over 06-18 h (dissertation section 5.2.1). On weekdays these are exactly
+    the occupied timesteps of MPC1 and MPC2's objective; MPC1 and MPC2 always see a weekday
+    (their calendar is fixed), while MPC3's model keeps the true calendar for its history, so
+    before an unoccupied day its objective is the PPD the zone would have had if occupied
+    (EnergyPlus reports it). The history is part of the model, so the problem is built anew
+    every night (:class:`Mpc3`).
+
+    Parameters
+    ----------
+    history : sequence of (day, start, length)
+        The charges applied so far: decision day of year (21:00), start after 21:00 [h] and
+        length [h]; those outside the simulated days are left out.
+    decision_day : int
+        Day of year of the decision (21:00). [d]
+    first_day : int, optional
+        First day of the closed loop (default: ``days`` before the decision). [d]
+    weather : str
+        The true weather (EPW, ``"bundled:NAME"``).
+    days : int
+        History length. [d]
+
+    Returns
+    -------
+    Problem
+        One condition, ``day_of_year`` (the decision day, the model's ``start_day`` is derived
+        from it); outputs ``temp_floor_decision`` and ``temp_zone_decision``, the model's East
+        floor and air temperatures at the decision (end of the last timestep before 21:00)
+        [°C], besides the MPC outputs.
+    """
+    import dataclasses
+
+    from ..models import model_from_spec
+    from ..problem import Condition
+
+    decision_day = int(decision_day)
+    first = decision_day - days if first_day is None else max(decision_day - days, int(first_day))
+    n = decision_day - first
+    if n < 0:
+        raise SpecError(
+            f"mpc3_problem.first_day: {first_day!r} is after the decision day {decision_day}"
+        )
+    t_d = 24.0 * n  # the decision, in hours after 21:00 of the first simulated day
+    acts: list[dict[str, Any]] = []
+    for day, start, length in history:
+        a = 24.0 * (float(day) - first) + float(start)
+        if length > 0 and a < t_d and a + length > -21.0:  # overlaps the simulated history
+            acts += _window(a, float(length))
+    acts += _window(f"{t_d:g} + start", "length")
+    acts.append({"actuator": list(slab.AVAILABILITY), "value": 0.0})  # off outside the windows
+    outputs = slab.ppd_outputs(t_d + 3.0, 24.0)
+    for out in outputs.values():  # 06-18 h: the occupied steps of a weekday, every day
+        out.pop("where")
+        out["hours"] = list(OCCUPIED_HOURS)
+    for name, var in (
+        ("temp_floor_decision", slab.EAST_FLOOR),
+        ("temp_zone_decision", slab.EAST_AIR),
+    ):
+        outputs[name] = {"variable": var, "reduce": "last", "start": t_d - 0.17, "length": 0.17,
+                         "units": "degC"}  # fmt: skip
+    spec = {
+        "type": "energyplus",
+        "idf": slab.IDF,
+        "weather": weather,
+        "start": "01-01 21:00",
+        "start_day": f"day_of_year - {n}",
+        "horizon": t_d + 27.0,
+        "isolate": False,
+        "timeout": 600.0,
+        "actuators": acts,
+        "outputs": outputs,
+    }
+    base = slab.problem(axes=slab.grid_axes(2))
+    cond = Condition(
+        "day_of_year", (float(decision_day),), "d", "Decision day (21:00), day of year"
+    )
+    return dataclasses.replace(
+        base, name="slab_mpc3", conditions=(cond,), model=model_from_spec(spec),
+        parametrization=None,
+        outputs=("ppd_max", "temp_air_occupied", "temp_floor_decision", "temp_zone_decision"),
+    )  # fmt: skip
+
+
+def _window(start: float | str, length: float | str) -> list[dict[str, Any]]:
+    """A charge window (the radiant floors forced on) without a value outside it."""
+    acts = slab.charge_actuators()
+    for a in acts:
+        a.pop("otherwise", None)
+        a.update(start=start, length=length)
+    return acts
+
+
+class Mpc3:
+    """MPC3: online MPC on the true weather, initial state from the closed loop's own history.
+
+    Every night it builds :func:`mpc3_problem` from the charges it applied on the previous
+    nights (recorded in :attr:`history` as they are returned, clipped to the controls'
+    bounds as the plant applies them), optimizes the next day's PPD, and records the night.
+    The closed loop is taken to start at 00:00 of the first decision's day (as
+    :func:`lookupmpc.cases.slab.closed_loop` does) unless ``first_day`` is given.
+
+    Attributes
+    ----------
+    history : list of (day, start, length)
+        Applied charges: decision day of year, start after 21:00 [h], length [h].
+    nights : list of dict
+        Per night: ``day``, ``start``, ``length``, ``ppd`` (predicted [%]),
+        ``temp_floor_decision`` and ``temp_zone_decision`` (the model's states at 21:00 [°C]),
+        ``nfev``, ``seconds``.
+    """
+
+    name = "mpc3"
+
+    def __init__(
+        self, weather: str = slab.WEATHER, days: int = HISTORY_DAYS, first_day: int | None = None
+    ) -> None:
+        self.weather, self.days, self.first_day = weather, int(days), first_day
+        self.history: list[tuple[int, float, float]] = []
+        self.nights: list[dict[str, float]] = []
+        self.diagnostics: dict[str, Any] = {}
+        self.problem: Any = None  # the last night's
+
+    def step(self, observation: Mapping[str, Any]) -> dict[str, float]:
+        from ..control import OnlineMPC
+
+        day = round(float(observation["day_of_year"])) - 1  # the decision day
+        if self.first_day is None:
+            self.first_day = day
+        t = time.perf_counter()
+        self.problem = mpc3_problem(self.history, day, self.first_day, self.weather, self.days)
+        try:
+            mpc = OnlineMPC(self.problem, name=self.name)
+            out = mpc.step({"day_of_year": float(day)})
+            res = mpc.last_result
+        finally:
+            self.problem.model.close()
+        start, length = float(out["start"]), float(out["length"])
+        if not (math.isfinite(start) and math.isfinite(length)):
+            raise ModelError(
+                f"mpc3: no optimum for the night of day {day}: {res.message[0] if res else ''}"
+            )
+        start, length = (float(np.clip(v, 0.0, 10.0)) for v in (start, length))
+        self.history.append((day, start, length))
+        night = {"day": float(day), "start": start, "length": length,
+                 "ppd": float(res.fun[0]), "nfev": float(res.nfev[0]),
+                 "seconds": time.perf_counter() - t}  # fmt: skip
+        for key in ("temp_floor_decision", "temp_zone_decision"):
+            night[key] = float(res.outputs[key][0])
+        self.nights.append(night)
+        self.diagnostics = dict(night)
+        return {"start": start, "length": length}
+
+    def reset(self) -> None:
+        """Forget the history (a new closed loop)."""
+        self.history, self.nights, self.diagnostics = [], [], {}
+
+
 def _table(table: Any) -> Any:
     from ..table import LookupTable, open_table
 
@@ -83,7 +262,7 @@ def run_study(
     period: tuple[str, str] = ("07-01", "07-14"),
     mpc_period: tuple[str, str] | None = None,
     weather: str | None = None,
-    controllers: tuple[str, ...] = ("basecase1", "basecase2", "lookup", "mpc1", "mpc2"),
+    controllers: tuple[str, ...] = ("basecase1", "basecase2", "lookup", "mpc1", "mpc2", "mpc3"),
 ) -> dict[str, Any]:
     """Closed-loop comparison of the slab controllers over a summer period.
 
@@ -99,15 +278,16 @@ def run_study(
     weather : str, optional
         EPW of the plant (default the San Francisco TMY3).
     controllers : tuple of str
-        Which of basecase1, basecase2, lookup, mpc1, mpc2 to run; also ``full_charge``
+        Which of basecase1, basecase2, lookup, mpc1, mpc2, mpc3 to run; also ``full_charge``
         (21:00 + 10 h every night) and ``no_charge``, references outside the dissertation.
 
     Returns
     -------
     dict
         ``rows``: per controller the KPIs of :func:`slab.kpis` (``mean_ppd`` [%], ...) and the
-        dissertation's value; ``captured``: share of the possible improvement (best online MPC
-        minus basecase1) captured by each controller [%]; ``units``; ``table``: grid facts.
+        dissertation's value; ``captured``: share of the possible improvement (basecase1 minus
+        MPC3, the dissertation's reference, or minus the best of MPC1 and MPC2 when MPC3 is not
+        run) captured by each controller [%]; ``units``; ``table``: grid facts.
     """
     from ..control import LookupController, OnlineMPC
 
@@ -122,6 +302,7 @@ def run_study(
         "lookup": lambda: LookupController(_table(table) if tab is None else tab),
         "mpc1": lambda: OnlineMPC(slab.problem(axes=slab.grid_axes(2)), name="mpc1"),
         "mpc2": lambda: _Mpc2(OnlineMPC(mpc2_problem(weather), name="mpc2")),
+        "mpc3": lambda: Mpc3(weather),
     }
     rows: dict[str, dict[str, Any]] = {}
     for name in controllers:
@@ -138,7 +319,9 @@ def run_study(
         rows[name] = k
     captured: dict[str, float] = {}
     base = rows.get("basecase1", {}).get("mean_ppd")
-    best = [rows[m]["mean_ppd"] for m in ("mpc1", "mpc2") if m in rows]
+    # the dissertation's reference is MPC3; without it the best online MPC run
+    best = [rows[m]["mean_ppd"] for m in (("mpc3",) if "mpc3" in rows else ("mpc1", "mpc2"))
+            if m in rows]  # fmt: skip
     if base is not None and best and all(r["period"] == rows["basecase1"]["period"]
                                          for r in rows.values()):  # fmt: skip
         gap = base - min(best)
