@@ -79,7 +79,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "window_fraction": (0.2, 0.8, "window-to-wall ratio of the 12 m² facade"),
     "infil_min": (0.2, 1.5, "infiltration of a tight (0.2) to leaky (1.5) facade [1/h]"),
     "infil_max": (2.0, 10.0, "single-sided natural ventilation, 2-10 ACH"),
-    "beta_direct": (0.5, 8.0, "daylight at the reference point per W/m² of beam [lx]"),
+    "beta_direct": (0.5, 10.0, "daylight at the reference point per W/m² of beam [lx]"),
     "beta_diffuse": (1.0, 10.0, "daylight at the reference point per W/m² of diffuse [lx]"),
     "light_setpoint": (300.0, 750.0, "office illuminance setpoints (EN 12464-1, IES) [lx]"),
     "lighting_power_density": (5.0, 16.0, "LED (5) to older fluorescent (16) [W/m²]"),
@@ -102,6 +102,7 @@ class Setting:
     values: Mapping[str, float]
     sky_model: str = "isotropic"
     weekdays_only: bool = False
+    start_weekday: int | None = None
 
     def model_parameters(self) -> dict[str, float]:
         """The :class:`FacadeParameters` overrides of this setting."""
@@ -118,9 +119,11 @@ class Setting:
 _WEATHER: dict[str, pd.DataFrame] = {}
 
 
-def gains_schedule(index: pd.DatetimeIndex, peak: float) -> np.ndarray:
+def gains_schedule(
+    index: pd.DatetimeIndex, peak: float, start_weekday: int | None = None
+) -> np.ndarray:
     """The module's weekly gains schedule, rescaled so that its weekday peak is ``peak``."""
-    base = fs.internal_gains_schedule(index)
+    base = fs.internal_gains_schedule(index, start_weekday)
     standby = float(min(fs._SUNDAY))
     top = float(max(fs._WEEKDAY))
     return standby + (base - standby) * (peak - standby) / (top - standby)
@@ -137,9 +140,11 @@ def disturbances(setting: Setting) -> pd.DataFrame:
     frame["diffuse_solar"] *= scale
     index = pd.DatetimeIndex(frame.index)
     if "gains_peak" in setting.values:
-        frame["internal_gains"] = gains_schedule(index, float(setting.values["gains_peak"]))
+        frame["internal_gains"] = gains_schedule(
+            index, float(setting.values["gains_peak"]), setting.start_weekday
+        )
     else:
-        frame["internal_gains"] = fs.internal_gains_schedule(index)
+        frame["internal_gains"] = fs.internal_gains_schedule(index, setting.start_weekday)
     return frame
 
 
@@ -214,16 +219,23 @@ def figures(
     return out
 
 
-def loss(fig: Mapping[str, float]) -> float:
-    """Weighted sum of squared errors against :data:`TARGETS`, plus the period ordering.
+#: The goal is every figure within 5 points of the dissertation's: beyond ``BAND`` points
+#: (a margin of 1 under the goal), each figure adds ``BAND_WEIGHT`` times its squared excess.
+BAND, BAND_WEIGHT = 4.0, 10.0
 
-    The ordering (March >= December > June for lookup and MPC savings) adds the squared
-    violation in percentage points.
+
+def loss(fig: Mapping[str, float]) -> float:
+    """Weighted sum of squared errors against :data:`TARGETS`, band excess, period ordering.
+
+    Each figure further than :data:`BAND` points from its target adds
+    ``BAND_WEIGHT * (|error| - BAND)²``; the ordering (March >= December > June for lookup
+    and MPC savings) adds the squared violation in percentage points.
     """
     total = 0.0
     for name, (target, weight) in TARGETS.items():
         if name in fig:
-            total += weight * (fig[name] - target) ** 2
+            error = fig[name] - target
+            total += weight * error**2 + BAND_WEIGHT * max(abs(error) - BAND, 0.0) ** 2
     for who in ("lookup", "mpc"):
         total += max(fig[f"{who}_dec"] - fig[f"{who}_mar"], 0.0) ** 2
         total += max(fig[f"{who}_jun"] - fig[f"{who}_dec"], 0.0) ** 2
@@ -240,6 +252,8 @@ def calibrate(
     verbose: bool = True,
     grid_spacing: bool = False,
     checkpoint: str = "",
+    start_weekday: int | None = None,
+    step: float = 0.2,
 ) -> tuple[dict[str, float], float, int]:
     """GPS Hooke-Jeeves over the normalized parameters ``names`` (each in [0, 1]).
 
@@ -261,7 +275,7 @@ def calibrate(
         out = np.empty(x.shape[0])
         for r, z in enumerate(x):
             try:
-                setting = Setting(values_of(z), sky_model, weekdays_only)
+                setting = Setting(values_of(z), sky_model, weekdays_only, start_weekday)
                 f = loss(figures(setting, grid_spacing=grid_spacing))
             except (ValueError, FloatingPointError):
                 f = float("inf")
@@ -276,6 +290,7 @@ def calibrate(
                                 {
                                     "sky_model": sky_model,
                                     "weekdays_only": weekdays_only,
+                                    "start_weekday": start_weekday,
                                     "loss": f,
                                     "values": values_of(z),
                                     "evaluations": count[0],
@@ -292,7 +307,7 @@ def calibrate(
         lower=np.zeros(len(names)),
         upper=np.ones(len(names)),
         initial=x0,
-        step=np.full(len(names), 0.2),
+        step=np.full(len(names), step),
     )
     settings = OptimizerSettings(
         mesh_size_divider=2,
@@ -302,6 +317,54 @@ def calibrate(
     )
     res = minimize(fun, 1, bounds, settings)
     return values_of(res.x[0]), float(res.fun[0]), count[0]
+
+
+def screen(
+    names: list[str],
+    options: list[tuple[str, bool]],
+    samples: int,
+    seed: int,
+    fixed: Mapping[str, float],
+    out: str = "",
+) -> list[dict[str, Any]]:
+    """Space-filling prescreen for multi-start: a Latin hypercube of ``samples`` points.
+
+    Each point is evaluated with every discrete option in ``options`` (full objective,
+    Table 4 included). Returns the records sorted by loss (the ``--out`` format), and writes
+    them to ``out`` as they come if given, so that ``--start`` can continue from the best.
+    """
+    from scipy.stats import qmc
+
+    lo = np.array([RANGES[n][0] for n in names])
+    hi = np.array([RANGES[n][1] for n in names])
+    z = qmc.LatinHypercube(d=len(names), seed=seed).random(samples)
+    records: list[dict[str, Any]] = []
+    for i, row in enumerate(z):
+        values = {
+            **fixed,
+            **{n: float(lo[j] + row[j] * (hi[j] - lo[j])) for j, n in enumerate(names)},
+        }
+        for sky, weekdays in options:
+            try:
+                fig = figures(Setting(values, sky, weekdays))
+                f = loss(fig)
+            except (ValueError, FloatingPointError):
+                fig, f = {}, float("inf")
+            records.append(
+                {
+                    "sky_model": sky,
+                    "weekdays_only": weekdays,
+                    "loss": f,
+                    "values": values,
+                    "figures": fig,
+                }
+            )
+            print(f"  sample {i:4d} {sky:9s} weekdays {weekdays!s:5s} loss {f:9.1f}", flush=True)
+        records.sort(key=lambda r: r["loss"])
+        if out:
+            with open(out, "w") as fh:
+                json.dump(records, fh, indent=1)
+    return records
 
 
 def current_values() -> dict[str, float]:
@@ -321,6 +384,7 @@ def default_setting() -> Setting:
         current_values(),
         sky_model=str(getattr(fs, "SKY_MODEL", "isotropic")),
         weekdays_only=bool(getattr(fs, "WEEKDAYS_ONLY", False)),
+        start_weekday=getattr(fs, "SCHEDULE_START_WEEKDAY", None),
     )
 
 
@@ -422,26 +486,53 @@ def main() -> None:
     parser.add_argument("--only", default="", help="e.g. 'perez,weekdays' or 'isotropic,all'")
     parser.add_argument("--max-evaluations", type=int, default=400)
     parser.add_argument("--reductions", type=int, default=3)
+    parser.add_argument("--step", type=float, default=0.2, help="initial step (normalized)")
     parser.add_argument("--out", default="", help="write the result as JSON here")
     parser.add_argument("--start", default="", help="JSON file of a previous run: start there")
     parser.add_argument("--fix", default="", help="comma-separated names=values to hold fixed")
+    parser.add_argument(
+        "--samples", type=int, default=0, help="Latin-hypercube prescreen of N points (multi-start)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of --samples")
+    parser.add_argument(
+        "--start-weekday",
+        default="",
+        help="day of the week of January 1st for the gains schedule (0 = Monday, or 'calendar')",
+    )
+    parser.add_argument(
+        "--no-grid-spacing",
+        action="store_true",
+        help="leave Table 4 (three more tables per evaluation) out of the fit's objective",
+    )
     args = parser.parse_args()
     setting = default_setting()
     if args.start:
         with open(args.start) as fh:
             previous = min(json.load(fh), key=lambda r: r["loss"])
-        setting = Setting(previous["values"], previous["sky_model"], previous["weekdays_only"])
+        setting = Setting(
+            previous["values"],
+            previous["sky_model"],
+            previous["weekdays_only"],
+            previous.get("start_weekday"),
+        )
+    if args.start_weekday:
+        day = None if args.start_weekday == "calendar" else int(args.start_weekday)
+        setting = dataclasses.replace(setting, start_weekday=day)
     fixed = dict(item.split("=") for item in args.fix.split(",") if item)
     if fixed:
         setting = Setting(
             {**setting.values, **{k: float(v) for k, v in fixed.items()}},
             setting.sky_model,
             setting.weekdays_only,
+            setting.start_weekday,
         )
     if args.evaluate:
         t0 = time.perf_counter()
         fig = figures(setting)
-        print(f"defaults: sky {setting.sky_model}, weekdays_only {setting.weekdays_only}")
+        print(
+            f"defaults: sky {setting.sky_model}, weekdays_only {setting.weekdays_only},"
+            f" start_weekday {setting.start_weekday}"
+        )
         print(json.dumps(setting.values, indent=1))
         print_figures(fig)
         print(f"({time.perf_counter() - t0:.2f} s)")
@@ -463,6 +554,13 @@ def main() -> None:
             and (("weekdays" in words) == w or not words & {"weekdays", "all"})
         ]
     names = [n for n in RANGES if n not in fixed]
+    if args.samples:
+        fixed_values = {k: float(v) for k, v in fixed.items()}
+        records = screen(names, options, args.samples, args.seed, fixed_values, args.out)
+        for r in records[:5]:
+            print(f"loss {r['loss']:.1f} sky {r['sky_model']} weekdays_only {r['weekdays_only']}")
+            print(json.dumps({k: round(v, 4) for k, v in r["values"].items()}))
+        return
     results = []
     for sky, weekdays in options:
         t0 = time.perf_counter()
@@ -474,9 +572,12 @@ def main() -> None:
             weekdays,
             args.reductions,
             args.max_evaluations,
+            grid_spacing=not args.no_grid_spacing,
             checkpoint=f"{args.out}.best" if args.out else "",
+            start_weekday=setting.start_weekday,
+            step=args.step,
         )
-        fig = figures(Setting(values, sky, weekdays))
+        fig = figures(Setting(values, sky, weekdays, setting.start_weekday))
         print(json.dumps({k: round(v, 4) for k, v in values.items()}))
         print_figures(fig)
         print(f"({n} evaluations, {time.perf_counter() - t0:.0f} s)\n", flush=True)
@@ -484,6 +585,7 @@ def main() -> None:
             {
                 "sky_model": sky,
                 "weekdays_only": weekdays,
+                "start_weekday": setting.start_weekday,
                 "loss": loss(fig),
                 "values": values,
                 "figures": fig,

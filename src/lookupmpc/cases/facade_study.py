@@ -61,10 +61,26 @@ _SATURDAY = [2.0] * 8 + [5.7, 5.7, 5.7, 5.7, 4.5, 4.5] + [2.0] * 10
 _SUNDAY = [2] * 24
 
 
-def internal_gains_schedule(index: pd.DatetimeIndex) -> np.ndarray:
-    """People + plug gains of the weekly schedule at each hour of ``index``. [W/m² floor]"""
+#: Day of the week on which the gains schedule's year begins (0 = Monday), or ``None`` for the
+#: calendar of the weather's index (2021: Friday). A TMY year has no weekdays of its own; a
+#: TRNSYS weekly schedule starts at the simulation's first hour (the calibration's choice).
+SCHEDULE_START_WEEKDAY: int | None = None
+
+
+def internal_gains_schedule(
+    index: pd.DatetimeIndex, start_weekday: int | None = SCHEDULE_START_WEEKDAY
+) -> np.ndarray:
+    """People + plug gains of the weekly schedule at each hour of ``index``. [W/m² floor]
+
+    ``start_weekday`` (0 = Monday) is the schedule's day of January 1st; ``None`` takes the
+    day of the week from the calendar of ``index``.
+    """
     table = np.array([_WEEKDAY] * 5 + [_SATURDAY, _SUNDAY], dtype=float)  # (day of week, hour)
-    return table[np.asarray(index.day_of_week), np.asarray(index.hour)]
+    if start_weekday is None:
+        day = np.asarray(index.day_of_week)
+    else:
+        day = (np.asarray(index.day_of_year) - 1 + int(start_weekday)) % 7
+    return table[day, np.asarray(index.hour)]
 
 
 def annual_disturbances(
