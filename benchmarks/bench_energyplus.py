@@ -34,16 +34,10 @@ import numpy as np
 
 import lookupmpc
 from lookupmpc.cases import office
+from lookupmpc.cases import slab as slab_case
 from lookupmpc.models.energyplus import EnergyPlusModel, EnergyPlusPlant, engine_data_dir
 
-SLAB = next(
-    (
-        p / "data/energyplus/RadLoTempHydrCoolTower.idf"
-        for p in (Path(__file__).resolve().parents[1].parent / "shared", Path("/work/shared"))
-        if p.is_dir()
-    ),
-    Path("/work/shared/data/energyplus/RadLoTempHydrCoolTower.idf"),
-)
+SLAB = Path(slab_case.IDF)  # the slab model of chapter 5: package data of the slab case
 CHICAGO = "bundled:USA_IL_Chicago-OHare.Intl.AP.725300_TMY3.epw"
 SF = "bundled:USA_CA_San.Francisco.Intl.AP.724940_TMY3.epw"
 CLG = ["Schedule:Compact", "Schedule Value", "CLGSETP_SCH"]

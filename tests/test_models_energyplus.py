@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lookupmpc.cases import slab as slab_case
 from lookupmpc.exceptions import SpecError
 from lookupmpc.models import model_from_spec
 from lookupmpc.models.energyplus import (
@@ -26,12 +27,8 @@ from lookupmpc.models.energyplus import (
 OFFICE = "bundled:RefBldgSmallOfficeNew2004_Chicago.idf"
 CHICAGO = "bundled:USA_IL_Chicago-OHare.Intl.AP.725300_TMY3.epw"
 SF = "bundled:USA_CA_San.Francisco.Intl.AP.724940_TMY3.epw"
-# the slab model of chapter 5, from the project's shared data (beside the repository in CI)
-_SHARED = [Path(__file__).resolve().parents[1].parent / "shared", Path("/work/shared")]
-_CANDIDATES = [p / "data/energyplus/RadLoTempHydrCoolTower.idf" for p in _SHARED] + [
-    Path(__file__).resolve().parents[1] / "src/lookupmpc/cases/data/slab/RadLoTempHydrCoolTower.idf"
-]
-SLAB = next((p for p in _CANDIDATES if p.is_file()), _CANDIDATES[0])
+# the slab model of chapter 5: package data of the slab case
+SLAB = Path(slab_case.IDF)
 KWH = 1 / 3.6e6
 CLG = ["Schedule:Compact", "Schedule Value", "CLGSETP_SCH"]
 OUTPUTS = {
