@@ -15,6 +15,14 @@ The decomposition (section 7.2):
   sum of the table's overnight energies, with the tank simulated through each following day
   (campus flow and return temperature) and a minimum thermocline height at 10 pm.
 
+The dissertation fixes the number of chillers at 2 (section 7.1.4): that is the reproduction
+(:func:`problem`, one table). Section 7.9.2's extension makes it a discrete control of the
+sub-problem: :func:`solve_chillers` solves one table per value (1 and 2 chillers) and the
+main problem, over :class:`~lookupmpc.decompose.DiscreteTables`, reads at each night and
+candidate charge the number whose interpolated energy is least; a charge one chiller cannot
+deliver in the night window is infeasible in the 1-chiller table (a hole), so 2 chillers
+are chosen there.
+
 Examples
 --------
 >>> from lookupmpc.cases import chilled_water
@@ -25,18 +33,19 @@ Examples
 from __future__ import annotations
 
 import functools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from ..decompose import DecomposedController, MainProblem, Plan
+from ..decompose import DecomposedController, DiscreteTables, MainProblem, Plan, solve_discrete
 from ..models import PythonModel
 from ..models.base import ModelAdapter
 from ..optimize.base import OptimizerSettings
 from ..problem import Condition, Control, Problem
+from ..table import LookupTable
 from .chilled_water_model import (
     CHILLED_WATER_OUTPUTS,
     CP_WATER,
@@ -56,6 +65,7 @@ __all__ = [
     "night_profile",
     "nightly_conditions",
     "problem",
+    "solve_chillers",
 ]
 
 MODEL_FUNCTION = "lookupmpc.cases.chilled_water_model:night_charge_model"
@@ -213,11 +223,18 @@ CONTROLS = (
 )
 
 
+#: The discrete control of section 7.9.2's extension: chillers running while charging.
+N_CHILLERS = Control(
+    "n_chillers", values=(1.0, 2.0), units="1", long_name="Chillers running while charging"
+)
+
+
 def problem(
     optimizer: OptimizerSettings | None = None,
     grid: Mapping[str, float] | None = None,
     curves: Mapping[str, Any] | None = None,
     weather: str = WEATHER,
+    discrete: bool = False,
     **parameters: Any,
 ) -> Problem:
     """The sub-problem: one night's start time and condenser setpoint (eq. 24).
@@ -232,6 +249,9 @@ def problem(
     curves : mapping, optional
         The fixed night curves (default :func:`night_profile` of ``weather``; pass ``{}`` to
         keep :class:`ChilledWaterParameters`' built-in curves).
+    discrete : bool
+        Add the discrete control ``n_chillers`` (1 or 2; section 7.9.2), to be solved one
+        table per value (:func:`solve_chillers`). Default: 2 chillers, the dissertation's.
     **parameters
         Overrides of :class:`ChilledWaterParameters`.
     """
@@ -253,12 +273,57 @@ def problem(
             " condenser setpoint of least overnight plant energy for a given charge."
         ),
         conditions=conditions(**dict(grid or {})),
-        controls=CONTROLS,
+        controls=(*CONTROLS, N_CHILLERS) if discrete else CONTROLS,
         model=model,
         objective="objective",
         outputs=("energy", "t_stop", "q_delivered", "shortfall", "cop"),
         optimizer=optimizer or OptimizerSettings(),
     )
+
+
+def solve_chillers(
+    two: LookupTable | None = None,
+    solve: Callable[[Problem], LookupTable] | None = None,
+    **options: Any,
+) -> DiscreteTables:
+    """One sub-table per number of chillers, 1 and 2 (section 7.9.2), as :class:`DiscreteTables`.
+
+    "The subproblem must be solved over this grid twice, once with the number of chillers
+    fixed at 1 and once with it fixed at 2" (:func:`~lookupmpc.decompose.solve_discrete` on
+    :func:`problem` with ``discrete=True``). The 2-chiller table is the dissertation's own
+    (the reproduction's, charges beyond the plant's capacity penalized); the 1-chiller table
+    is solved with ``charge_required``: a charge one chiller cannot deliver between the start
+    time and 8 am is infeasible, so its grid points are holes (failed, ``objective not
+    finite``) and the interpolated choice there is always 2 chillers. One chiller is an
+    option where it delivers the charge, never a way to skip part of it.
+
+    Parameters
+    ----------
+    two : LookupTable, optional
+        The 2-chiller table if already solved (:func:`problem` over the same grid, e.g. the
+        reproduction's), else it is solved too.
+    solve : callable, optional
+        ``solve(problem) -> LookupTable`` (default :func:`lookupmpc.solve` in process, one
+        chunk: the model is vectorized).
+    **options
+        Of :func:`problem` (``grid``, ``curves``, ``weather``, ``optimizer``, parameters).
+    """
+    from ..runner import solve as run
+
+    def solve_default(p: Problem) -> LookupTable:
+        return run(p, executor=1, chunk_size=p.n_points, progress=False)
+
+    solve_table = solve or solve_default
+
+    def solve_one(p: Problem) -> LookupTable:
+        n = float(p.model.to_spec()["parameters"]["n_chillers"])
+        if n == 2.0 and two is not None:
+            return two
+        if n < 2.0:
+            p = p.with_model_parameters(charge_required=True)
+        return solve_table(p)
+
+    return solve_discrete(problem(discrete=True, **options), "n_chillers", solve=solve_one)
 
 
 # ---------------------------------------------------------------------------- main problem
@@ -270,7 +335,7 @@ def _overlap(a0: NDArray[np.float64], a1: NDArray[np.float64], j: int) -> NDArra
 def _make_rollout(
     nights: int, h_min: float, params: ChilledWaterParameters, direct_cost: float, penalty: float
 ) -> Any:
-    m_max = params.n_chillers * params.chiller_flow
+    m_fixed = params.n_chillers * params.chiller_flow
     capacity = params.tank_capacity_per_kelvin * 10.0  # kWh at a 10 K warm node
 
     def rollout(
@@ -282,7 +347,7 @@ def _make_rollout(
         flow = np.asarray(forecast["campus_flow"], dtype=float)
         tret = np.asarray(forecast["temp_return"], dtype=float)
         objective = np.zeros(k)
-        keys = ("q_charge", "t_start", "temp_cws", "t_stop", "h_10pm", "energy")
+        keys = ("q_charge", "t_start", "temp_cws", "t_stop", "h_10pm", "energy", "n_chillers")
         details: dict[str, Any] = {key: np.zeros((k, nights)) for key in keys}
         for i in range(nights):
             q = np.clip(decisions[f"q_charge_{i + 1}"], 0.0, None)
@@ -300,6 +365,9 @@ def _make_rollout(
             energy = ev.outputs[sub_objective(sub)] * scale
             ts = ev.outputs["t_start"]
             stop = ts + (ev.outputs["t_stop"] - ts) * scale
+            # the number of chillers of the sub-table's choice (section 7.9.2), else fixed
+            n_ch = ev.outputs.get("n_chillers")
+            m_max = m_fixed if n_ch is None else n_ch * params.chiller_flow
             charged = np.zeros(k)
             direct = np.zeros(k)
             for j in range(24):
@@ -329,6 +397,7 @@ def _make_rollout(
                 ("t_stop", stop),
                 ("h_10pm", h),
                 ("energy", energy),
+                ("n_chillers", np.full(k, float(params.n_chillers)) if n_ch is None else n_ch),
             ):
                 details[key][:, i] = v
         details["objective"] = objective
@@ -366,6 +435,11 @@ def main_problem(
       meaningful;
     * ``direct_cost`` kWh of electricity per kWh of cooling the tank could not supply
       (empty) or of planned charge it could not take (full).
+
+    Over :class:`~lookupmpc.decompose.DiscreteTables` of the number of chillers
+    (:func:`solve_chillers`) each night's energy, start and stop are those of the number of
+    chillers of least interpolated energy at that night's charge and conditions, and the tank
+    is charged at that number's flow (``n_chillers`` among the plan's details and controls).
     """
     p = params or ChilledWaterParameters()
     if not isinstance(nights, int) or nights < 1:
@@ -390,6 +464,7 @@ def main_problem(
             "t_start": float(d["t_start"][0]),
             "temp_cws": float(d["temp_cws"][0]),
             "t_stop": float(d["t_stop"][0]),
+            "n_chillers": float(d["n_chillers"][0]),
         }
 
     return MainProblem(
@@ -428,10 +503,14 @@ def forecast_at(
 
 
 def decomposed_controller(
-    sub: ModelAdapter, nights: int = 3, h_min: float = 0.1, **kwargs: Any
+    sub: ModelAdapter, nights: int = 3, h_min: float = 0.1, name: str = "lookup", **kwargs: Any
 ) -> DecomposedController:
-    """The approximated MPC: plans every night (the observation is :func:`forecast_at`)."""
-    return DecomposedController(main_problem(sub, nights, h_min, **kwargs), name="lookup")
+    """The approximated MPC: plans every night (the observation is :func:`forecast_at`).
+
+    ``sub`` is the 2-chiller table (the dissertation's) or the tables of
+    :func:`solve_chillers` (the controller then also returns ``n_chillers``).
+    """
+    return DecomposedController(main_problem(sub, nights, h_min, **kwargs), name=name)
 
 
 def base_case_rule(h: float, temp_wb_mean: float, **_: Any) -> dict[str, float]:
@@ -450,7 +529,11 @@ def base_case_rule(h: float, temp_wb_mean: float, **_: Any) -> dict[str, float]:
     }
 
 
-def full_hour_charge(temp_warm: float, params: ChilledWaterParameters | None = None) -> float:
-    """Cooling the chillers put into the tank in one hour at full flow. [kWh]"""
+def full_hour_charge(
+    temp_warm: float, params: ChilledWaterParameters | None = None, n_chillers: float | None = None
+) -> float:
+    """Cooling ``n_chillers`` (default ``params.n_chillers``) put into the tank in one hour at
+    full flow. [kWh]"""
     p = params or ChilledWaterParameters()
-    return p.n_chillers * p.chiller_flow * CP_WATER * max(temp_warm - p.temp_supply, 0.0) / 1000.0
+    n = p.n_chillers if n_chillers is None else n_chillers
+    return n * p.chiller_flow * CP_WATER * max(temp_warm - p.temp_supply, 0.0) / 1000.0

@@ -3,7 +3,7 @@
 Pure, vectorized functions (the physics layer):
 
 * :func:`plant_power` - the steady-state chiller + cooling-tower plant, eq. 22:
-  ``P = plant(T_wb, T_cws, T_chwr, T_chws, m, n_chillers)``;
+  ``P = plant(T_wb, T_cws, T_chwr, T_chws, m, n_chillers)``, for 1 or 2 chillers running;
 * :func:`tank_substep` - the two-node stratified tank (thermocline height ``h``, warm-node
   temperature ``Ta``; the cold node is at the chillers' supply temperature), section 7.1.4;
 * :func:`extraterrestrial_horizontal`, :func:`campus_gains`, :func:`campus_load_step` - the
@@ -49,6 +49,8 @@ CP_AIR = 1005.0
 _K = 273.15
 #: Hours of the night window, 10 pm to 8 am (section 7.2). [h]
 NIGHT_HOURS = 10
+#: Shortfall of a delivered charge still counted as delivered (``charge_required``). [kWh]
+SHORTFALL_TOLERANCE = 1.0
 
 #: Parameters of :func:`plant_power` among :class:`ChilledWaterParameters`.
 PLANT_KEYS = (
@@ -86,7 +88,9 @@ class ChilledWaterParameters:
     temp_supply : float
         Chilled-water supply temperature, held at 4 °C (section 7.1.4). [°C]
     n_chillers : int
-        Chillers running while charging, fixed at 2 (section 7.1.4).
+        Chillers running while charging: fixed at 2 in the dissertation's study (section
+        7.1.4, the default); 1 or 2 in the extension of section 7.9.2, where each value has
+        its own sub-table (:func:`lookupmpc.cases.chilled_water.solve_chillers`).
     chiller_flow : float
         Flow through each chiller when charging, fixed at its maximum (section 7.1.4;
         assumption: 90 kg/s, so two chillers charge about 7.5 MW at a 14 °C warm node and the
@@ -106,16 +110,25 @@ class ChilledWaterParameters:
     tower_approach : float
         Tower approach at design heat rejection and full fan speed (assumption). [K]
     tower_design_rejection : float
-        Design heat rejection of the towers. [kW]
+        Design heat rejection of the towers, shared by the running chillers (assumption:
+        every tower cell runs whatever the number of chillers, so one chiller rejects its heat
+        at a smaller approach or a lower fan speed). [kW]
     tower_fan_power : float
         Fan power of the towers at full speed (cube law in speed; minimum speed 0.25). [kW]
     pump_power : float
-        Condenser- and primary chilled-water pumps while charging (constant flow). [kW]
+        Condenser- and primary chilled-water pumps of one running chiller at its charging
+        flow (constant flow; each chiller has its own pair, assumption). [kW]
     night_h : float
         Thermocline height assumed at 10 pm by the sub-problem (section 7.3: "by assuming a
         value for h10pm"). [-]
     shortfall_penalty : float
         Sub-problem penalty per kWh of requested charge not delivered. [kWh/kWh]
+    charge_required : bool
+        If true, an evaluation that does not deliver the requested charge by 8 am (more than
+        :data:`SHORTFALL_TOLERANCE` short) is infeasible: its objective is NaN, which the
+        optimizer never accepts, so a grid point where no start time delivers the charge
+        fails (a hole: the charge is beyond the running chillers' night capacity). False
+        (default, the dissertation's study): the shortfall is only penalized.
     wetbulb_profile : tuple of 10 floats
         Normalized overnight wet-bulb curve, 10 pm ... 7 am (0 at the minimum, 1 at the
         maximum), from the TMY file (section 7.3, Figure 62); see :func:`night_profiles`.
@@ -135,9 +148,10 @@ class ChilledWaterParameters:
     tower_approach: float = 4.0
     tower_design_rejection: float = 12000.0
     tower_fan_power: float = 150.0
-    pump_power: float = 240.0
+    pump_power: float = 120.0
     night_h: float = 0.2
     shortfall_penalty: float = 1.0
+    charge_required: bool = False
     wetbulb_profile: tuple[float, ...] = (0.93, 0.82, 0.7, 0.57, 0.45, 0.33, 0.22, 0.11, 0.02, 0.0)
     night_return_temp: tuple[float, ...] = (12.0,) * NIGHT_HOURS
     night_campus_flow: tuple[float, ...] = (10.0,) * NIGHT_HOURS
@@ -176,7 +190,7 @@ def plant_power(
     temp_chwr: ArrayLike,
     flow: ArrayLike,
     temp_chws: float = 4.0,
-    n_chillers: int = 2,
+    n_chillers: ArrayLike = 2,
     **parameters: float,
 ) -> dict[str, NDArray[np.float64]]:
     """Steady-state chiller + tower plant (eq. 22), vectorized.
@@ -189,9 +203,11 @@ def plant_power(
     tower_design_rejection`` at full fan; the fan runs at the speed ``s`` whose approach
     ``a_min / s^0.7`` meets the setpoint (``0.25 <= s <= 1``), drawing ``tower_fan_power * s^3``.
     The heat rejected is estimated in one fixed-point pass (``Q (1 + 1/COP)`` from a first
-    guess of 6.5). Pumps draw ``pump_power`` in proportion to the flow (all of it at the fixed
-    charging flow); below 20 % part load the chillers cycle (the part-load factor of 20 %
-    applies and the fans run for that duty).
+    guess of 6.5). The towers are shared: their design rejection does not depend on the
+    number of chillers running. Each running chiller's pumps draw ``pump_power`` in
+    proportion to the flow (all of it at the fixed charging flow of ``chiller_flow`` per
+    chiller); below 20 % part load the chillers cycle (the part-load factor of 20 % applies
+    and the fans run for that duty).
 
     Parameters
     ----------
@@ -205,8 +221,8 @@ def plant_power(
         Total chilled-water flow through the chillers (0 when off). [kg/s]
     temp_chws : float
         Chilled water supply. [°C]
-    n_chillers : int
-        Chillers running.
+    n_chillers : array_like
+        Chillers running (1 or 2; broadcast with the other inputs).
     **parameters
         Overrides of the plant entries of :class:`ChilledWaterParameters` (:data:`PLANT_KEYS`).
 
@@ -222,7 +238,8 @@ def plant_power(
     tsp = np.asarray(temp_cws, dtype=float)
     tr = np.asarray(temp_chwr, dtype=float)
     m = np.asarray(flow, dtype=float)
-    cap_n = n_chillers * k["chiller_capacity"]
+    n = np.asarray(n_chillers, dtype=float)
+    cap_n = n * k["chiller_capacity"]
     cooling = np.clip(m * (CP_WATER / 1000.0) * (tr - temp_chws), 0.0, cap_n)
     on = cooling > 0
     t_evap_k = temp_chws - k["evaporator_approach"] + _K
@@ -237,7 +254,7 @@ def plant_power(
     chiller = cooling / cop_full * load_factor
     speed = np.clip((a_min / np.maximum(tcws - twb, 1e-6)) ** (1 / 0.7), 0.25, 1.0)
     fan = np.where(on, k["tower_fan_power"] * speed**3 * duty, 0.0)
-    pumps = np.where(on, k["pump_power"] * np.clip(m / (n_chillers * k["chiller_flow"]), 0, 1), 0.0)
+    pumps = np.where(on, k["pump_power"] * n * np.clip(m / (n * k["chiller_flow"]), 0, 1), 0.0)
     power = chiller + fan + pumps
     with np.errstate(divide="ignore", invalid="ignore"):
         cop = np.where(on, cooling / power, 0.0)
@@ -579,6 +596,9 @@ def night_charge(
     maximum flow from ``t_start`` until the requested charge is delivered (the last sub-step
     partly) or 8 am; the warm node starts at ``T_a10pm`` with the assumed height ``night_h``
     and drifts with the average overnight campus return (Figure 63's approximation).
+    ``n_chillers`` chillers run (a parameter, or an array broadcast with the inputs), each at
+    ``chiller_flow``: one chiller charges at half the rate of two, so charges beyond its night
+    capacity fall short (infeasible with ``charge_required``, section 7.9.2's 1-chiller table).
 
     Parameters
     ----------
@@ -609,7 +629,9 @@ def night_charge(
     profile = np.asarray(p["wetbulb_profile"], dtype=float)
     t_ret = np.asarray(p["night_return_temp"], dtype=float)
     m_campus = np.asarray(p["night_campus_flow"], dtype=float)
-    n_ch = int(p["n_chillers"])
+    n_ch = np.broadcast_to(np.asarray(p["n_chillers"], dtype=float), q_req.shape)
+    if np.any(n_ch < 1):
+        raise ValueError(f"n_chillers: expected at least 1 chiller, got {p['n_chillers']!r}")
     m_max = n_ch * float(p["chiller_flow"])
     volume = float(p["tank_volume"])
     t_sup = float(p["temp_supply"])
@@ -654,8 +676,11 @@ def night_charge(
         cop = np.where(energy > 0, delivered / energy, 0.0)
         chwr = np.where(run_sum > 0, chwr_sum / run_sum, np.nan)
     penalty = float(p["shortfall_penalty"]) * shortfall
+    objective = energy + penalty
+    if bool(p.get("charge_required", False)):
+        objective = np.where(shortfall > SHORTFALL_TOLERANCE, np.nan, objective)
     return {
-        "objective": energy + penalty,
+        "objective": objective,
         "energy": energy,
         "q_delivered": delivered,
         "shortfall": shortfall,

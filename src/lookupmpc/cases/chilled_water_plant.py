@@ -37,8 +37,11 @@ class TankPlant:
     """Tank + chiller plant + campus return, stepped hourly.
 
     Controls: ``charge`` (share of the hour the chillers run at their fixed full flow, in
-    [0, 1]) and ``temp_cws`` (condenser water setpoint [°C]). Disturbances: ``temp_wetbulb``
-    [°C], ``temp_air`` [°C] and ``campus_load`` [kW].
+    [0, 1]), ``temp_cws`` (condenser water setpoint [°C]) and optionally ``n_chillers``, the
+    chillers that charge (1 or 2, default ``parameters.n_chillers``; each runs at
+    ``chiller_flow``, so one chiller charges at half the rate, section 7.9.2). Disturbances:
+    ``temp_wetbulb`` [°C], ``temp_air`` [°C] and ``campus_load`` [kW]. Direct cooling of the
+    campus from an empty tank runs ``parameters.n_chillers`` chillers.
 
     Parameters
     ----------
@@ -84,6 +87,7 @@ class TankPlant:
             "temp_return": "degC",
             "temp_chwr": "degC",
             "chiller_run": "1",
+            "chillers_charging": "1",
             "h": "1",
             "temp_warm": "degC",
         }
@@ -107,6 +111,10 @@ class TankPlant:
         p = self.parameters
         charge = float(np.clip(controls.get("charge", 0.0), 0.0, 1.0))
         tcws = float(controls.get("temp_cws", self.direct_temp_cws))
+        n_charge = controls.get("n_chillers", p.n_chillers)
+        if n_charge not in (1, 2):
+            raise ValueError(f"controls.n_chillers: expected 1 or 2 chillers, got {n_charge!r}")
+        n_charge = int(n_charge)
         twb = float(disturbances["temp_wetbulb"])
         ret = campus_return(
             float(disturbances["campus_load"]) * 1000.0,
@@ -116,7 +124,7 @@ class TankPlant:
         )
         m_campus = float(ret["flow"])
         t_ret = float(ret["temp_return"])
-        m_max = p.n_chillers * p.chiller_flow
+        m_max = n_charge * p.chiller_flow
         dt = 3600.0 / self.substeps
         h, ta = self._state["h"], self._state["temp_warm"]
         totals = dict.fromkeys(
@@ -138,7 +146,7 @@ class TankPlant:
             ran = float(s["chiller_flow"]) / m_max if m_max > 0 else 0.0
             if ran > 0:
                 pw = plant_power(
-                    twb, tcws, ta, m_max, p.temp_supply, p.n_chillers, **_plant_parameters(p)
+                    twb, tcws, ta, m_max, p.temp_supply, n_charge, **_plant_parameters(p)
                 )
                 totals["charge_energy"] += float(pw["power"]) * ran * dt / 3600.0
                 totals["chwr"] += ta * ran
@@ -173,6 +181,7 @@ class TankPlant:
             "temp_return": t_ret,
             "temp_chwr": chwr,
             "chiller_run": totals["run"],
+            "chillers_charging": float(n_charge) if totals["run"] > 0 else 0.0,
             "h": h,
             "temp_warm": ta,
         }

@@ -9,7 +9,11 @@ controllers, each deciding once per night:
   else charge from 9 pm until full, condenser setpoint from the night's mean wet bulb;
 * ``lookup``: the decomposed controller (the "approximated MPC"), at 10 pm: the main problem
   picks the charge of each of the next N nights over the sub-table, and the first night's
-  start time, condenser setpoint and charge are applied.
+  start time, condenser setpoint and charge are applied. Two chillers, as the dissertation
+  (the reproduction);
+* ``lookup_chillers``: the same over one sub-table per number of chillers (section 7.9.2's
+  extension, :func:`lookupmpc.cases.chilled_water.solve_chillers`): each night runs 1 or 2
+  chillers, whichever has the least interpolated energy for the planned charge.
 
 The loop charges at full flow from the start time until the night's charge is delivered (the
 last hour partly), the tank is full or 8 am. ``energy`` is the plant's electricity over the
@@ -26,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..decompose import DiscreteTables
 from ..models.table import TableModel
 from ..runner import solve
 from ..table import LookupTable
@@ -53,7 +58,10 @@ def closed_loop(
     ``controller.step(observation)`` is called at ``decide_hour`` every day; the observation
     holds the tank states, the night's mean wet bulb and the main problem's forecast
     (:func:`lookupmpc.cases.chilled_water.forecast_at`). It returns ``t_start`` (hours after
-    10 pm; -1 is 9 pm), ``temp_cws`` and ``q_charge`` [MWh] (``inf``: until full).
+    10 pm; -1 is 9 pm), ``temp_cws``, ``q_charge`` [MWh] (``inf``: until full) and
+    optionally ``n_chillers`` (default ``params.n_chillers``, 2). The frame's ``night``
+    column numbers the decisions (-1 before the first one); ``undelivered``, at each 8 am, is
+    the night's planned charge the plant did not deliver [kWh] (0 for a charge until full).
     """
     p = params or ChilledWaterParameters()
     plant = TankPlant(p)
@@ -69,6 +77,8 @@ def closed_loop(
     start = np.inf
     remaining = 0.0
     tcws = 18.0
+    n_chillers = float(p.n_chillers)
+    night_number = -1
     for i in range(len(frame)):
         if hours[i] == decide_hour:
             pos_10pm = i + (cw.PLAN_HOUR - decide_hour)
@@ -84,21 +94,36 @@ def closed_loop(
             window_end = pos_10pm + NIGHT_HOURS
             remaining = float(u["q_charge"]) * 1000.0
             tcws = float(u["temp_cws"])
+            n_chillers = float(u.get("n_chillers", p.n_chillers))
+            night_number += 1
         # share of this hour within [start, 8 am] and needed for the remaining charge
         share = float(np.clip(min(i + 1.0, window_end) - max(float(i), start), 0.0, 1.0))
         if share > 0 and remaining > 0:
-            full = cw.full_hour_charge(state["temp_warm"], p)
+            full = cw.full_hour_charge(state["temp_warm"], p, n_chillers)
             share = min(share, remaining / full) if full > 0 else 0.0
         else:
             share = 0.0
         out = plant.step(
-            {"charge": share, "temp_cws": tcws},
+            {"charge": share, "temp_cws": tcws, "n_chillers": n_chillers},
             {c: float(v[i]) for c, v in cols.items()},
         )
         remaining -= out["charged"]
         state = {"h": out["h"], "temp_warm": out["temp_warm"]}
-        rows.append({"charge": share, "temp_cws": tcws, **out})
+        rows.append(
+            {
+                "charge": share,
+                "temp_cws": tcws,
+                "night": night_number,
+                "undelivered": _undelivered(remaining) if i + 1 == window_end else 0.0,
+                **out,
+            }
+        )
     return pd.DataFrame(rows, index=frame.index)
+
+
+def _undelivered(remaining: float) -> float:
+    """Planned charge left at 8 am (none for a charge until full). [kWh]"""
+    return max(remaining, 0.0) if np.isfinite(remaining) else 0.0
 
 
 class _Base:
@@ -110,7 +135,9 @@ class _Base:
 
 def run_study(
     table: LookupTable | None = None,
+    chillers_table: DiscreteTables | None = None,
     *,
+    chillers: bool = True,
     nights: int = 3,
     h_min: float = 0.1,
     days: int | None = None,
@@ -125,6 +152,12 @@ def run_study(
     ----------
     table : LookupTable, optional
         The sub-table (solved from :func:`lookupmpc.cases.chilled_water.problem` if not given).
+    chillers_table : DiscreteTables, optional
+        The 1- and 2-chiller sub-tables of the ``lookup_chillers`` controller (solved with
+        :func:`lookupmpc.cases.chilled_water.solve_chillers`, reusing ``table`` for 2
+        chillers, if not given).
+    chillers : bool
+        Run the ``lookup_chillers`` controller (section 7.9.2's choice of 1 or 2 chillers).
     nights : int
         Prediction horizon of the main problem (the dissertation allows 1-6). [nights]
     h_min : float
@@ -141,9 +174,12 @@ def run_study(
     -------
     dict
         ``controllers`` -> name -> ``{"energy" [kWh], "savings", "direct_cooling" [kWh],
-        "charged" [kWh], "cop", "nights_charged"}``, ``dissertation``, ``solve`` (seconds,
-        points, evaluations per point), ``main`` (plans, evaluations per plan, seconds per
-        plan) and ``seconds``.
+        "charged" [kWh], "cop", "nights_charged", "nights_one_chiller",
+        "nights_two_chillers", "undelivered" [kWh]}`` (``undelivered``: planned charges the
+        plant did not deliver by 8 am, as the tank filled or the chillers fell short),
+        ``dissertation``, ``solve`` (seconds, points, evaluations per point of the 2-chiller
+        table), ``solve_chillers`` (the same for the 1-chiller table, with its infeasible
+        points), ``main`` (plans, evaluations per plan, seconds per plan) and ``seconds``.
     """
     seconds: dict[str, float] = {}
     if table is None:
@@ -152,6 +188,19 @@ def run_study(
         table = solve(problem, executor=1, chunk_size=problem.n_points, progress=False)
         seconds["solve"] = time.perf_counter() - t0
     s = table.summary()
+    solved_chillers: dict[str, Any] = {}
+    if chillers and chillers_table is None:
+        t0 = time.perf_counter()
+        chillers_table = cw.solve_chillers(table, grid=grid, weather=weather)
+        seconds["solve_chillers"] = time.perf_counter() - t0
+    if chillers and chillers_table is not None:
+        one = chillers_table.tables[1.0].summary()
+        solved_chillers = {
+            "points": one["points"],
+            "failed": one["failed"],
+            "seconds": float(one.get("solve_seconds", seconds.get("solve_chillers", float("nan")))),
+            "evaluations_per_point": one.get("evaluations", 0) / one["points"],
+        }
     frame = cw.annual_disturbances(weather)
     if days is not None or start_day:
         first = 24 * int(start_day)
@@ -161,7 +210,11 @@ def run_study(
         "base": _Base(),
         "lookup": cw.decomposed_controller(TableModel(table=table), nights, h_min),
     }
-    decide = {"base": cw.PLAN_HOUR - 1, "lookup": cw.PLAN_HOUR}
+    if chillers and chillers_table is not None:
+        controllers["lookup_chillers"] = cw.decomposed_controller(
+            TableModel(table=chillers_table), nights, h_min, name="lookup_chillers"
+        )
+    decide = {"base": cw.PLAN_HOUR - 1, "lookup": cw.PLAN_HOUR, "lookup_chillers": cw.PLAN_HOUR}
     results: dict[str, Any] = {}
     main: dict[str, Any] = {}
     for name, ctrl in controllers.items():
@@ -171,6 +224,7 @@ def run_study(
         energy = float(out["energy"].sum())
         charged = float(out["charged"].sum())
         day = pd.DatetimeIndex(out.index).normalize()
+        per_night = out["chillers_charging"].groupby(out["night"].to_numpy()).max()
         results[name] = {
             "energy": energy,
             "direct_cooling": float(out["direct_cooling"].sum()),
@@ -178,6 +232,9 @@ def run_study(
             "cop": charged / energy if energy > 0 else float("nan"),
             "nights_charged": int((out["charge"].groupby(day).sum() > 0).sum()),
             "h_min_reached": float(out["h"].min()),
+            "nights_one_chiller": int((per_night == 1.0).sum()),
+            "nights_two_chillers": int((per_night == 2.0).sum()),
+            "undelivered": float(out["undelivered"].sum()),
         }
         if hasattr(ctrl, "plans"):
             plans = [p for _, p in ctrl.plans]
@@ -203,6 +260,7 @@ def run_study(
             "seconds": float(s.get("solve_seconds", seconds.get("solve", float("nan")))),
             "evaluations_per_point": s.get("evaluations", 0) / s["points"],
         },
+        "solve_chillers": solved_chillers,
         "main": main,
         "seconds": seconds,
     }
