@@ -105,7 +105,7 @@ def test_the_spec_simulates_like_the_case_closed_loop():
     for var in ("temp_max", "temp_range", "day_of_year"):  # the observed daily conditions
         np.testing.assert_allclose(via_spec[var].values, direct[var].values)
     kpis = lookupmpc.simulate.kpis(via_spec)
-    assert kpis["cost_cost"] == pytest.approx(float(direct["cost"].sum()))
+    assert kpis["cost_hvac_and_comfort"] == pytest.approx(float(direct["cost"].sum()))
     assert kpis["tdis_overheating"] == pytest.approx(float(direct["overheat_kh"].sum()))
 
     frame = office.disturbances(lookupmpc.weather.read_epw("chicago"))
@@ -114,3 +114,22 @@ def test_the_spec_simulates_like_the_case_closed_loop():
         simulate_problem(
             problem, "baseline", disturbances=hourly, period=("2021-07-17", "2021-07-18")
         )
+
+
+def test_cli_simulates_the_written_spec(tmp_path, capsys):
+    """`lookupmpc init office` + `simulate --controller baseline` + `compare`, as in the docs."""
+    import json
+
+    from lookupmpc.cli import main
+
+    assert main(["init", "office", str(tmp_path)]) == 0
+    spec = str(tmp_path / "office.toml")
+    capsys.readouterr()
+    args = ["simulate", spec, "--controller", "baseline", "--period", "2021-07-19:2021-07-20"]
+    assert main([*args, "--out", str(tmp_path / "baseline.nc"), "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["steps"] == 2
+    direct = office.closed_loop(office.BaselineController(), period=("07-19", "07-20"))
+    assert printed["kpis"]["cost_hvac_and_comfort"] == pytest.approx(float(direct["cost"].sum()))
+    assert printed["kpis"]["ener_hvac"] == pytest.approx(float(direct["hvac_kwh"].sum()))
+    assert printed["units"]["cost_hvac_and_comfort"] == "USD"

@@ -265,7 +265,7 @@ def problem(
                 "class": "lookupmpc.cases.office:plant",
                 "parameters": {"step_hours": 24.0, "weather": weather},
             },
-            kpis={"cost": "cost", "hvac": "hvac_kwh", "overheating": "overheat_kh"},
+            kpis={"hvac_and_comfort": "cost", "hvac": "hvac_kwh", "overheating": "overheat_kh"},
             savings_kpi="cost_tot",
         ),
     )
