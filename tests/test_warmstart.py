@@ -10,6 +10,8 @@ import pytest
 import lookupmpc
 from lookupmpc import OptimizerSettings, Problem
 from lookupmpc import warmstart as ws
+from lookupmpc.optimize.expanding import expanding_search
+from lookupmpc.optimize.hooke_jeeves import hooke_jeeves_batch
 from lookupmpc.optimum import optimize_points
 
 
@@ -82,15 +84,19 @@ def test_snap_to_mesh_stays_on_the_lattice_and_in_the_box() -> None:
 
 def test_warm_settings_start_finer_and_keep_one_reduction() -> None:
     s = ws.warm_settings(OptimizerSettings(), 3)  # with the stall search
-    assert s.initial_mesh_size_exponent == ws.WARM_LEVELS
-    assert s.number_of_step_reduction == 6 - ws.WARM_LEVELS - ws.WARM_COARSER
+    assert s.initial_mesh_size_exponent == 6 - ws.WARM_STALL_KEEP
+    assert s.number_of_step_reduction == ws.WARM_STALL_KEEP
     assert s.poll == ws.WARM_POLL and s.stall_search == "bundle"
+    assert s.options["mesh_expansion"] is True
     two = ws.warm_settings(OptimizerSettings(), 2)  # "auto": no stall search for 2 controls
+    assert two.initial_mesh_size_exponent == ws.WARM_LEVELS
     assert two.number_of_step_reduction == 6 - ws.WARM_LEVELS - ws.WARM_DROP
     assert two.poll == "coordinate" and two.stall_search == "none"
     genopt = ws.warm_settings(OptimizerSettings(poll="coordinate", number_of_step_reduction=2), 3)
-    assert genopt.number_of_step_reduction == 1 and genopt.poll == "coordinate"
-    assert genopt.stall_search == "none"
+    assert genopt.initial_mesh_size_exponent == 1 and genopt.number_of_step_reduction == 1
+    assert genopt.poll == "coordinate" and genopt.stall_search == "none"
+    # the settings the solve gets are valid settings of the method
+    lookupmpc.optimize.METHODS["hooke_jeeves"].validate(two, "hooke_jeeves")
 
 
 def test_warm_solve_finds_the_argmin_with_fewer_evaluations(quad_problem) -> None:
@@ -104,7 +110,7 @@ def test_warm_solve_finds_the_argmin_with_fewer_evaluations(quad_problem) -> Non
     )
     ds_cold = lookupmpc.solve(cold, executor=1).dataset
     ds = lookupmpc.solve(hot, executor=1).dataset
-    # two controls: no stall search; warm points stop at mesh step / 4**(8 - 2) = 0.5 / 4096
+    # two controls: no stall search; warm points stop at mesh step / 4**7, finer than this
     np.testing.assert_allclose(ds["x"].values, a / 10, atol=0.5 / 4**6)
     np.testing.assert_allclose(ds["y"].values, b / 20, atol=0.5 / 4**6)
     others = ~ws.coarse_mask(hot.shape, ws.STRIDES[0]).reshape(hot.shape)
@@ -153,3 +159,108 @@ def test_optimize_points_reads_starts_from_extra_columns(quad_problem) -> None:
     np.testing.assert_array_equal(out.nfev, explicit.nfev)
     cold = optimize_points(quad_problem, values)
     assert np.all(out.nfev < cold.nfev)
+
+
+def _separable(x: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """A kinked separable objective, its optimum (0.3 + 0.05 p, 0.8 - 0.1 p) for problem p."""
+    c = np.stack([0.3 + 0.05 * point, 0.8 - 0.1 * point], axis=1)
+    return np.abs(x[:, 0] - c[:, 0]) + 3.0 * (x[:, 1] - c[:, 1]) ** 2
+
+
+def _bounds() -> lookupmpc.optimize.ControlBounds:
+    return lookupmpc.optimize.ControlBounds(
+        lower=np.zeros(2), upper=np.ones(2), initial=np.zeros(2), step=np.full(2, 0.1)
+    )
+
+
+def test_mesh_expansion_travels_to_a_far_optimum_in_fewer_evaluations() -> None:
+    settings = OptimizerSettings(
+        poll="coordinate", initial_mesh_size_exponent=3, number_of_step_reduction=2
+    )
+    x0 = np.zeros((4, 2))  # far from every optimum, on the finest mesh step / 4**5
+    out = expanding_search(_separable, 4, _bounds(), settings, x0=x0)
+    truth = np.stack([0.3 + 0.05 * np.arange(4), 0.8 - 0.1 * np.arange(4)], axis=1)
+    assert np.all(out.success)
+    np.testing.assert_allclose(out.x[:, 0], truth[:, 0], atol=0.1 / 4**5)
+    np.testing.assert_allclose(out.x[:, 1], truth[:, 1], atol=0.02)  # a flat quadratic
+    hj = hooke_jeeves_batch(_separable, 4, _bounds(), settings, x0=x0)
+    assert np.all(out.fun <= hj.fun + 1e-9)
+    assert out.nfev.sum() < 0.6 * hj.nfev.sum()  # GenOpt's step grows by one mesh step
+
+
+def test_mesh_expansion_each_problem_as_alone_and_the_cache_counts_distinct_points() -> None:
+    settings = OptimizerSettings(initial_mesh_size_exponent=2, number_of_step_reduction=3)
+    x0 = np.array([[0.0, 0.0], [1.0, 0.5], [0.5, 1.0]])
+    batch = expanding_search(_separable, 3, _bounds(), settings, x0=x0)
+    for p in range(3):
+
+        def alone(x: np.ndarray, point: np.ndarray, p: int = p) -> np.ndarray:
+            return _separable(x, point + p)
+
+        one = expanding_search(alone, 1, _bounds(), settings, x0=x0[p : p + 1])
+        np.testing.assert_array_equal(one.x[0], batch.x[p])
+        assert one.nfev[0] == batch.nfev[p]
+    calls: list[tuple[int, float, float]] = []
+
+    def counted(x: np.ndarray, point: np.ndarray) -> np.ndarray:
+        calls.extend(zip(point.tolist(), x[:, 0].tolist(), x[:, 1].tolist(), strict=True))
+        return _separable(x, point)
+
+    expanding_search(counted, 3, _bounds(), settings, x0=x0)
+    assert len(calls) == len(set(calls)) == batch.nfev.sum()  # never a point twice
+    no_cache = dataclasses.replace(settings, options={"cache": False})
+    raw = expanding_search(_separable, 3, _bounds(), no_cache, x0=x0)
+    np.testing.assert_array_equal(raw.x, batch.x)
+    assert np.all(raw.nfev > batch.nfev)
+    capped = expanding_search(
+        _separable, 3, _bounds(), dataclasses.replace(settings, max_evaluations=5), x0=x0
+    )
+    assert np.all(capped.nfev <= 5) and np.all(capped.status == 2)
+
+
+@pytest.fixture(scope="module")
+def facade_runs():
+    """The facade case cold and warm (cache on), and the exhaustive optimum of every 7th point."""
+    from lookupmpc.cases import facade
+    from lookupmpc.optimize import exhaustive_search
+
+    base = facade.problem()
+    base = base.replace(optimizer=dataclasses.replace(base.optimizer, options={"cache": True}))
+    cold = lookupmpc.solve(base, executor=1).dataset
+    hot = lookupmpc.solve(warm(base), executor=1).dataset
+    sample = np.arange(0, base.n_points, 7)
+    grid = base.grid_conditions(sample)
+
+    def objective(x: np.ndarray, point: np.ndarray) -> np.ndarray:
+        cond = {d: np.asarray(grid[d])[point] for d in base.dims}
+        ctrl = {c: x[:, i] for i, c in enumerate(base.control_names)}
+        return base.model.evaluate(cond, ctrl).outputs[base.objective]
+
+    ex = exhaustive_search(
+        objective,
+        sample.size,
+        base.bounds(),
+        OptimizerSettings(method="exhaustive", exhaustive_points=101),
+    )
+    return base, cold, hot, sample, ex.fun
+
+
+def within(f: np.ndarray, ref: np.ndarray, mean: float) -> np.ndarray:
+    """The tolerance of ``benchmarks/bench_solve.py``: 0.5 %, or 0.1 % of the mean optimum."""
+    return f <= ref + np.maximum(0.005 * np.abs(ref), 0.001 * mean)
+
+
+def test_facade_warm_starts_meet_the_issue_target(facade_runs) -> None:
+    base, cold, hot, sample, best = facade_runs
+    f_hot = hot[base.objective].values.ravel()
+    nfev_hot = hot["nfev"].values.ravel()
+    nfev_cold = cold["nfev"].values.ravel()
+    # issue 13: at most 30 distinct evaluations per point (the coarse cold points included)
+    assert nfev_hot.mean() <= 30.0 < nfev_cold.mean()
+    # and >= 99 % of the points within the benchmark's tolerance of the exhaustive optimum
+    # (101 x 101 controls; every 7th grid point)
+    ok = within(f_hot[sample], best, float(np.mean(best)))
+    assert ok.mean() >= 0.99
+    # the coarse sub-grid is the cold search's
+    coarse = ws.coarse_mask(base.shape, ws.STRIDES[0])
+    np.testing.assert_array_equal(nfev_hot[coarse], nfev_cold[coarse])

@@ -52,17 +52,19 @@ __all__ = [
     "with_starts",
 ]
 
-#: Coarse mesh levels a warm-started point skips: it starts at ``initial_mesh_size_exponent +
-#: WARM_LEVELS * mesh_size_exponent_increment`` (with the default divider 4: ``step / 16``).
-WARM_LEVELS = 2
-#: Finest mesh levels a warm-started point leaves out when the stall search follows (its last
-#: mesh is ``WARM_COARSER`` levels coarser than the cold search's: ``step / 64`` with the
-#: defaults; the stall search then refines). Without the stall search it leaves out
-#: :data:`WARM_DROP` levels (``step / 256``). The coarse points keep the full refinement; see
-#: :func:`warm_settings`.
-WARM_COARSER = 3
-#: Finest mesh levels a warm-started point leaves out without the stall search.
-WARM_DROP = 2
+#: Coarse mesh levels a warm-started point skips without the stall search: it starts at
+#: ``initial_mesh_size_exponent + WARM_LEVELS * mesh_size_exponent_increment`` (with the
+#: default divider 4: ``step / 64``), and the mesh expansion of
+#: :mod:`lookupmpc.optimize.expanding` may take it back up to ``step / 4`` where the start is
+#: far from the optimum.
+WARM_LEVELS = 3
+#: Finest mesh levels a warm-started point leaves out without the stall search (its last
+#: mesh is ``step / 4**5`` with the defaults, one level coarser than the cold search's).
+WARM_DROP = 1
+#: Mesh reductions a warm-started point keeps with the stall search
+#: (:mod:`lookupmpc.optimize.bundle`, from three controls on): it starts on the cold
+#: search's last-but-``WARM_STALL_KEEP`` mesh and leaves the precision to the stall search.
+WARM_STALL_KEEP = 1
 #: Poll of the warm-started points: GenOpt's coordinate directions (the stall search of the
 #: problem's settings, :mod:`lookupmpc.optimize.bundle`, still follows where it is on).
 WARM_POLL = "coordinate"
@@ -244,26 +246,31 @@ def warm_starts(
 def warm_settings(settings: OptimizerSettings, m: int) -> OptimizerSettings:
     """Settings of a warm-started point of a problem with ``m`` controls.
 
-    It starts :data:`WARM_LEVELS` mesh levels finer than a cold start and polls
-    :data:`WARM_POLL` (GenOpt's coordinate directions: from a start next to the optimum, the
-    diagonal and rotated polls cost evaluations without finding more on the facade case).
-    With the stall search (:mod:`lookupmpc.optimize.bundle`; ``"auto"`` resolved for ``m``)
-    it stops :data:`WARM_COARSER` levels earlier, leaving the precision to the stall search;
-    without it :data:`WARM_DROP` levels earlier. At least one reduction is kept. Measured
-    with ``benchmarks/bench_warmstart.py``.
+    The search is GenOpt's mesh with :data:`WARM_POLL` directions and mesh expansion after
+    repeated successes (``options["mesh_expansion"]``,
+    :mod:`lookupmpc.optimize.expanding`), from a finer initial mesh: without the stall search
+    (``"auto"`` resolved for ``m``) :data:`WARM_LEVELS` levels finer than a cold start and
+    :data:`WARM_DROP` levels short of its finest mesh; with it (:mod:`lookupmpc.optimize.
+    bundle`), only the last :data:`WARM_STALL_KEEP` reductions of the cold search, the
+    stall search then refining. At least one reduction is kept. Measured with
+    ``benchmarks/bench_warmstart.py``.
     """
     stall = stall_search_of(settings, m)
     n_red = settings.number_of_step_reduction
-    skip = min(WARM_LEVELS, max(n_red - 1, 0))
-    coarser = WARM_COARSER if stall == "bundle" else WARM_DROP
-    drop = min(coarser, max(n_red - skip - 1, 0))
+    if stall == "bundle":
+        keep = min(max(WARM_STALL_KEEP, 1), n_red)
+        skip = n_red - keep
+    else:
+        skip = min(WARM_LEVELS, max(n_red - 1, 0))
+        keep = max(n_red - skip - WARM_DROP, min(n_red, 1))
     return dataclasses.replace(
         settings,
         initial_mesh_size_exponent=settings.initial_mesh_size_exponent
         + skip * settings.mesh_size_exponent_increment,
-        number_of_step_reduction=n_red - skip - drop,
+        number_of_step_reduction=keep,
         poll=WARM_POLL,
         stall_search=stall,
+        options={**settings.options, "mesh_expansion": True},
     )
 
 

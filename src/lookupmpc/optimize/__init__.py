@@ -320,7 +320,11 @@ METHODS: dict[str, Method] = {
     "hooke_jeeves": Method(
         multistart_hooke_jeeves,
         _GPS_FIELDS,
-        {"cache": (bool, int, str), "warm_start": (bool, int, str)},
+        {
+            "cache": (bool, int, str),
+            "warm_start": (bool, int, str),
+            "mesh_expansion": (bool, int, str),
+        },
         "GPS Hooke-Jeeves (GenOpt), batched, optionally multi-start",
         starts=True,
     ),

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from lookupmpc.optimize._mesh import Mesh, check_bounds, check_settings
+from lookupmpc.optimize._mesh import Mesh, check_bounds, check_settings, option_bool
 from lookupmpc.optimize.base import (
     BatchObjective,
     BatchResult,
@@ -29,6 +29,7 @@ from lookupmpc.optimize.base import (
     best_of_replicas,
 )
 from lookupmpc.optimize.bundle import STALL_SEARCHES, bundle_search
+from lookupmpc.optimize.expanding import expanding_search
 from lookupmpc.optimize.hooke_jeeves import hooke_jeeves_batch
 
 __all__ = ["best_of_starts", "multistart_hooke_jeeves", "stall_search_of", "start_points"]
@@ -121,8 +122,12 @@ def multistart_hooke_jeeves(
     """
     starts = start_points(bounds, settings)
     n_starts = starts.shape[0]
+    # options["mesh_expansion"]: the coordinate search with mesh expansion of warm starts
+    search = (
+        expanding_search if option_bool(settings, "mesh_expansion", False) else hooke_jeeves_batch
+    )
     if n_starts == 1:
-        result = hooke_jeeves_batch(fun, n, bounds, settings, x0=x0)
+        result = search(fun, n, bounds, settings, x0=x0)
     else:
         first = None if x0 is None else np.asarray(x0, dtype=float)
         x0 = np.tile(starts, (n, 1))
@@ -132,7 +137,7 @@ def multistart_hooke_jeeves(
         def expanded(x: NDArray[np.float64], problem: NDArray[np.intp]) -> NDArray[np.float64]:
             return fun(x, problem // n_starts)
 
-        result = hooke_jeeves_batch(expanded, n * n_starts, bounds, settings, x0=x0)
+        result = search(expanded, n * n_starts, bounds, settings, x0=x0)
         result = best_of_starts(result, n, n_starts)
     if stall_search_of(settings, len(bounds.lower)) == "bundle":
         x, f, nfev = bundle_search(fun, bounds, result.x, result.fun)
