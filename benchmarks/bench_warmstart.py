@@ -4,17 +4,20 @@ Both sides in one process, through ``lookupmpc.solve`` with the optimizer's cach
 evaluations a slow simulator would see: distinct points per grid point):
 
 * cold: the problem's settings at every point (today's default);
-* warm: ``options={"warm_start": True}`` (:mod:`lookupmpc.warmstart`): the coarse sub-grid
-  cold, every other point from the interpolated optima of its coarse cell's corners, with
-  :func:`lookupmpc.warmstart.warm_settings`.
+* warm: ``options={"warm_start": True}`` (:mod:`lookupmpc.warmstart`): the coarsest
+  sub-grid (first and last value of each axis) cold, then sub-grids of halved strides, each
+  point from its solved neighbours' optima, with :func:`lookupmpc.warmstart.warm_settings`
+  (a coordinate search with mesh expansion, :mod:`lookupmpc.optimize.expanding`).
 
 The facade (two controls) is also shown with the stall search forced on
 (``stall_search = "bundle"``; the default ``"auto"`` uses it from three controls on).
 
-Figures: evaluations per point (coarse / other points), share within the benchmark tolerance of
+Figures: evaluations per point (all points; the coarsest sub-grid, solved cold; the
+others), share within the benchmark tolerance of
 the reference optimum (facade: the 101 x 101 exhaustive search and the tolerance of
 ``benchmarks/bench_solve.py``; kinked3: its exact optimum, ``|f - f*| <= 1e-3 (1 + |f*|)``),
-and the solve time.
+the solve's CPU time, and the warm phases (solved one after the other: with many workers and
+a slow simulator, the small early phases leave workers idle).
 
 Run: ``.venv/bin/python benchmarks/bench_warmstart.py``
 """
@@ -38,7 +41,7 @@ from bench_robust import kinked3
 from bench_solve import batch_objective, within
 from lookupmpc.cases import facade
 from lookupmpc.optimize import OptimizerSettings, exhaustive_search
-from lookupmpc.warmstart import STRIDES, coarse_mask
+from lookupmpc.warmstart import coarse_mask, phases, strides
 
 
 def with_options(problem: lookupmpc.Problem, **options: bool) -> lookupmpc.Problem:
@@ -72,11 +75,22 @@ def report(
     nfev: NDArray[np.float64],
     seconds: float,
 ) -> None:
-    coarse = coarse_mask(problem.shape, STRIDES[0])
+    """One line: evaluations per point (all, the coarsest sub-grid, the others), accuracy."""
+    coarse = coarse_mask(problem.shape, strides(problem.shape)[0])
     print(
-        f"  {label:28s}: {nfev.mean():6.1f} evaluations/point (coarse sub-grid"
-        f" {nfev[coarse].mean():5.1f}, others {nfev[~coarse].mean():5.1f}),"
+        f"  {label:28s}: {nfev.mean():6.1f} evaluations/point (coarsest sub-grid"
+        f" {nfev[coarse].mean():5.1f} at {coarse.sum()} points,"
+        f" others {nfev[~coarse].mean():5.1f}),"
         f" {ok.mean():7.2%} within tolerance, {seconds:5.2f} s CPU"
+    )
+
+
+def describe_phases(problem: lookupmpc.Problem) -> None:
+    """The warm phases of the grid (each one waits for the previous one)."""
+    ph = phases(problem.shape)
+    print(
+        f"  warm phases: {len(ph)} in sequence, strides {strides(problem.shape)};"
+        f" points per phase {[int(p.points.size) for p in ph]}"
     )
 
 
@@ -102,6 +116,7 @@ def facade_case() -> None:
     ):
         f, nfev, seconds = run(problem)
         report(label, problem, within(f, ex.fun, mean), nfev, seconds)
+    describe_phases(base)
 
 
 def kinked3_case() -> None:
@@ -112,6 +127,7 @@ def kinked3_case() -> None:
     for label, problem in (("cold", base), ("warm", with_options(base, warm_start=True))):
         f, nfev, seconds = run(problem)
         report(label, problem, np.abs(f - best) <= 1e-3 * (1 + np.abs(best)), nfev, seconds)
+    describe_phases(base)
 
 
 def clipped3_problem() -> lookupmpc.Problem:

@@ -35,7 +35,8 @@ def test_coarse_mask_takes_every_second_index_and_the_last() -> None:
 def test_phases_cover_the_grid_once_with_neighbours_solved_first() -> None:
     shape = (9, 6, 5, 3)
     n = int(np.prod(shape))
-    phases = ws.phases(shape)
+    assert ws.strides(shape) == (8, 4, 2)  # 8 >= 9 - 1: the coarsest is {0, last} per axis
+    phases = ws.phases(shape, (4, 2))
     ids = np.concatenate([ph.points for ph in phases])
     assert np.array_equal(np.sort(ids), np.arange(n))  # every point exactly once
     assert phases[0].coarser == 0 and all(ph.coarser > 0 for ph in phases[1:])
@@ -113,7 +114,7 @@ def test_warm_solve_finds_the_argmin_with_fewer_evaluations(quad_problem) -> Non
     # two controls: no stall search; warm points stop at mesh step / 4**7, finer than this
     np.testing.assert_allclose(ds["x"].values, a / 10, atol=0.5 / 4**6)
     np.testing.assert_allclose(ds["y"].values, b / 20, atol=0.5 / 4**6)
-    others = ~ws.coarse_mask(hot.shape, ws.STRIDES[0]).reshape(hot.shape)
+    others = ~ws.coarse_mask(hot.shape, ws.strides(hot.shape)[0]).reshape(hot.shape)
     assert ds["nfev"].values[others].mean() < 0.7 * ds_cold["nfev"].values[others].mean()
     # the coarse points are solved exactly as cold ones
     coarse = ~others
@@ -142,7 +143,9 @@ def test_resumed_warm_run_uses_the_stored_coarse_points(quad_problem, tmp_path, 
         with pytest.raises(KeyboardInterrupt):
             lookupmpc.solve(hot, executor=1, store=path)
     resumed = lookupmpc.solve(hot, executor=1, store=path)
-    assert resumed.dataset.attrs["from_store"] == int(ws.coarse_mask(hot.shape, 4).sum())
+    assert resumed.dataset.attrs["from_store"] == int(
+        ws.coarse_mask(hot.shape, ws.strides(hot.shape)[0]).sum()
+    )
     for var in ("x", "y", "f", "nfev"):
         np.testing.assert_array_equal(resumed.dataset[var].values, reference[var].values)
 
@@ -262,5 +265,5 @@ def test_facade_warm_starts_meet_the_issue_target(facade_runs) -> None:
     ok = within(f_hot[sample], best, float(np.mean(best)))
     assert ok.mean() >= 0.99
     # the coarse sub-grid is the cold search's
-    coarse = ws.coarse_mask(base.shape, ws.STRIDES[0])
+    coarse = ws.coarse_mask(base.shape, ws.strides(base.shape)[0])
     np.testing.assert_array_equal(nfev_hot[coarse], nfev_cold[coarse])

@@ -39,13 +39,13 @@ if TYPE_CHECKING:
     from .problem import Problem
 
 __all__ = [
-    "STRIDES",
     "WARM_LEVELS",
     "Phase",
     "coarse_mask",
     "phases",
     "run_phases",
     "snap_to_mesh",
+    "strides",
     "uses_warm_starts",
     "warm_settings",
     "warm_starts",
@@ -68,11 +68,9 @@ WARM_STALL_KEEP = 1
 #: Poll of the warm-started points: GenOpt's coordinate directions (the stall search of the
 #: problem's settings, :mod:`lookupmpc.optimize.bundle`, still follows where it is on).
 WARM_POLL = "coordinate"
-#: Strides of the sub-grids, coarsest first (:func:`phases`): the stride-4 sub-grid is solved
-#: cold, the stride-2 one from it, then every point.
-STRIDES = (4, 2)
-#: Stride of the finest sub-grid that is not the grid itself.
-STRIDE = STRIDES[-1]
+#: Stride of the finest sub-grid that is not the grid itself; the coarser ones double it
+#: (:func:`strides`).
+STRIDE = 2
 
 
 class Phase(NamedTuple):
@@ -141,12 +139,37 @@ def _bracket(size: int, stride: int) -> tuple[NDArray[np.intp], NDArray[np.intp]
     return lo, hi, weight
 
 
-def phases(shape: tuple[int, ...], strides: tuple[int, ...] = STRIDES) -> list[Phase]:
+def strides(shape: tuple[int, ...]) -> tuple[int, ...]:
+    """Strides of the sub-grids of :func:`phases`, coarsest first: ``(2**k, ..., 4, 2)``.
+
+    ``2**k`` is the least power of two >= (longest axis - 1), so that the coarsest sub-grid
+    holds the first and last values of every axis only (16 points for four axes): each of
+    its points costs a cold search, and halving the stride level by level leaves every other
+    point a start from neighbours one level closer.
+
+    Examples
+    --------
+    >>> strides((16, 6, 6, 5))
+    (16, 8, 4, 2)
+    >>> strides((3,))
+    (2,)
+    """
+    longest = max(shape, default=1)
+    top = STRIDE
+    while top < longest - 1:
+        top *= 2
+    out = [top]
+    while out[-1] > STRIDE:
+        out.append(out[-1] // 2)
+    return tuple(out)
+
+
+def phases(shape: tuple[int, ...], strides_: tuple[int, ...] | None = None) -> list[Phase]:
     """The warm-start phases of a grid, in the order they are solved.
 
-    The coarsest sub-grid (:func:`coarse_mask` of ``strides[0]``) comes first, solved cold.
-    Then, for each finer stride ``s`` (the next ones of ``strides``, then 1), the points of the
-    ``s`` sub-grid not on the ``2 s`` one (the *level*), grouped by their number ``k`` of
+    The coarsest sub-grid (:func:`coarse_mask` of ``strides_[0]``) comes first, solved cold.
+    Then, for each finer stride ``s`` (the next ones of ``strides_``, then 1), the points of
+    the ``s`` sub-grid not on the ``2 s`` one (the *level*), grouped by their number ``k`` of
     *odd* axes (indices not on the coarser sub-grid of the level), ``k = 1 .. d``: a point's
     neighbours along its odd axes on the coarser sub-grid have ``k - 1`` odd axes, so they are
     solved in an earlier phase (a diamond-square order). Only the grid decides the phases.
@@ -155,9 +178,9 @@ def phases(shape: tuple[int, ...], strides: tuple[int, ...] = STRIDES) -> list[P
     ----------
     shape : tuple of int
         Grid shape.
-    strides : tuple of int
-        Strides of the sub-grids, coarsest first, each half the previous one (default
-        :data:`STRIDES`).
+    strides_ : tuple of int, optional
+        Strides of the sub-grids, coarsest first, each half the previous one, the last 2
+        (default :func:`strides`).
 
     Returns
     -------
@@ -165,11 +188,12 @@ def phases(shape: tuple[int, ...], strides: tuple[int, ...] = STRIDES) -> list[P
         Flat (C-order) point ids of each phase and the stride of the coarser sub-grid its
         starts are read from (0 for the cold first phase). Every grid point is in one phase.
     """
+    steps = strides(shape) if strides_ is None else tuple(strides_)
     idx = np.unravel_index(np.arange(int(np.prod(shape))), shape)
-    solved = coarse_mask(shape, strides[0])
+    solved = coarse_mask(shape, steps[0])
     out = [Phase(np.flatnonzero(solved), 0)]
-    coarser = strides[0]
-    for stride in (*strides[1:], 1):
+    coarser = steps[0]
+    for stride in (*steps[1:], 1):
         level = coarse_mask(shape, stride) & ~solved
         odd = np.zeros(level.size, dtype=np.intp)
         for axis, size in enumerate(shape):
@@ -189,7 +213,7 @@ def warm_starts(
     points: NDArray[np.intp],
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
-    coarser: int = STRIDES[-1],
+    coarser: int = STRIDE,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Starts of ``points`` from their solved neighbours on the ``coarser`` sub-grid.
 
