@@ -85,13 +85,38 @@ def report(
     )
 
 
-def describe_phases(problem: lookupmpc.Problem) -> None:
-    """The warm phases of the grid (each one waits for the previous one)."""
+def makespan(nfev: NDArray[np.float64], groups: list[NDArray[np.intp]], workers: int) -> float:
+    """Evaluations on the critical path with ``workers`` workers, one point per task.
+
+    Each group (phase) starts when the previous one has finished; inside a group the points
+    go to the least-loaded worker, longest first. For a simulator of ``t`` seconds per
+    evaluation this times ``t`` is the wall time of the solve.
+    """
+    total = 0.0
+    for group in groups:
+        loads = np.zeros(workers)
+        for cost in np.sort(nfev[group])[::-1]:
+            loads[np.argmin(loads)] += cost
+        total += float(loads.max())
+    return total
+
+
+def describe_phases(
+    problem: lookupmpc.Problem, cold: NDArray[np.float64], warm: NDArray[np.float64]
+) -> None:
+    """The warm phases of the grid (each one waits for the previous one) and what they cost
+    in wall time: the evaluations on the critical path for 1, 8 and 64 workers."""
     ph = phases(problem.shape)
     print(
         f"  warm phases: {len(ph)} in sequence, strides {strides(problem.shape)};"
         f" points per phase {[int(p.points.size) for p in ph]}"
     )
+    every = [np.arange(cold.size)]
+    spans = []
+    for workers in (1, 8, 64):
+        c, w = makespan(cold, every, workers), makespan(warm, [p.points for p in ph], workers)
+        spans.append(f"{workers} workers {c:.0f} -> {w:.0f} ({c / w:.1f}x)")
+    print("  evaluations on the critical path, cold -> warm: " + ", ".join(spans))
 
 
 def facade_case() -> None:
@@ -108,6 +133,7 @@ def facade_case() -> None:
     mean = float(np.mean(ex.fun))
     print(f"facade ({n} points, 2 controls), cache on, vs the 101 x 101 exhaustive optimum:")
     bundle = base.replace(optimizer=dataclasses.replace(base.optimizer, stall_search="bundle"))
+    counts = {}
     for label, problem in (
         ("cold", base),
         ("warm", with_options(base, warm_start=True)),
@@ -116,7 +142,8 @@ def facade_case() -> None:
     ):
         f, nfev, seconds = run(problem)
         report(label, problem, within(f, ex.fun, mean), nfev, seconds)
-    describe_phases(base)
+        counts[label] = nfev
+    describe_phases(base, counts["cold"], counts["warm"])
 
 
 def kinked3_case() -> None:
@@ -124,10 +151,12 @@ def kinked3_case() -> None:
     grid = base.grid_conditions(np.arange(base.n_points))
     best = analytic.kinked3_optimum(grid["a"], grid["b"], grid["c"], grid["d"])
     print(f"kinked3 ({base.n_points} points, 3 controls), cache on, vs the exact optimum:")
+    counts = {}
     for label, problem in (("cold", base), ("warm", with_options(base, warm_start=True))):
         f, nfev, seconds = run(problem)
         report(label, problem, np.abs(f - best) <= 1e-3 * (1 + np.abs(best)), nfev, seconds)
-    describe_phases(base)
+        counts[label] = nfev
+    describe_phases(base, counts["cold"], counts["warm"])
 
 
 def clipped3_problem() -> lookupmpc.Problem:
