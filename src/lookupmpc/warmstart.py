@@ -1,25 +1,34 @@
-"""Warm starts from solved neighbours: a coarse sub-grid first, then the rest from it.
+"""Warm starts from solved neighbours: sub-grids of halving strides, each from the coarser.
 
 Coffey (2011), section 9 (future work) names warm starts from neighbouring solutions: the
 optimal controls vary smoothly over most of the conditions grid, so a point started from its
-neighbours' optimum, with a smaller initial mesh, needs far fewer model evaluations than a
-cold start. The grid is solved in two phases:
+neighbours' optimum, with a finer initial mesh, needs far fewer model evaluations than a
+cold start. The grid is solved in phases (:func:`phases`):
 
-1. the *coarse sub-grid* (:func:`coarse_mask`: every ``stride``-th value of each axis, and the
-   last one) from the problem's own initial point, with the problem's settings;
-2. every other point from the multilinear interpolation of the optima of the corners of its
-   coarse cell (:func:`warm_starts`), snapped to the cold search's lattice, with
-   :func:`warm_settings` (a finer initial mesh and an earlier end).
+1. the *coarsest sub-grid* (:func:`coarse_mask` of the first of :func:`strides`: the first
+   and last value of each axis, 16 points for four axes) from the problem's own initial
+   point, with the problem's settings (a cold search, about 60-90 evaluations each on the
+   facade case, whence so few of them);
+2. for each halved stride down to 1, the points of that sub-grid not yet solved, in
+   diamond-square order: first those with one *odd* axis (an index between two solved
+   values), then two, ...; each starts from the linear interpolation of its two solved
+   neighbours along each odd axis, averaged over its odd axes (:func:`warm_starts`), snapped
+   to the cold search's lattice, with :func:`warm_settings`: a coordinate search on a finer
+   initial mesh that expands its mesh after repeated successes
+   (:mod:`lookupmpc.optimize.expanding`), so that a start across a change of regime (a window
+   that opens between two neighbours) still travels fast.
 
 Opt-in (``optimizer.options["warm_start"] = true``): figures in :mod:`lookupmpc.optimize`
 ("The robust default") and ``benchmarks/bench_warmstart.py``.
 
-A point's start depends only on the grid and on the coarse points' results, never on which
-chunk finished first, so the results do not depend on the executor, the number of workers or
-the chunk size. Coarse points read from a store count as solved (they are the same results).
-The starting point of each phase-2 point travels to :func:`lookupmpc.optimum.optimize_points`
-as ``m`` extra columns of its condition values (:func:`with_starts`), so that the runner's
-chunk tasks need no other argument.
+A point's start depends only on the grid and on the results of earlier phases, never on
+which chunk finished first, so the results do not depend on the executor, the number of
+workers or the chunk size. Points read from a store count as solved (they are the same
+results). The phases run one after the other, so the early, small phases leave workers
+idle: the benchmark prints the evaluations on the critical path for 1, 8 and 64 workers.
+The starting point of each warm-started point travels to
+:func:`lookupmpc.optimum.optimize_points` as ``m`` extra columns of its condition values
+(:func:`with_starts`), so that the runner's chunk tasks need no other argument.
 """
 
 from __future__ import annotations
@@ -95,7 +104,7 @@ def uses_warm_starts(problem: Problem) -> bool:
         return False
     if not option_bool(settings, "warm_start", False):
         return False
-    if not problem.controls or settings.number_of_step_reduction < WARM_LEVELS:
+    if not problem.controls or settings.number_of_step_reduction < 1:
         return False
     if any(d is not None for d in problem.discrete_values()):
         return False
@@ -318,7 +327,7 @@ def run_phases(
     chunk_size: int,
     progress: bool | None,
 ) -> None:
-    """Solve ``todo`` with the runner's chunk loop ``run``: coarse points first, then the rest.
+    """Solve ``todo`` with the runner's chunk loop ``run``, phase by phase (:func:`phases`).
 
     ``run(problem, executor, db, acc, values, todo, keys, chunk_size, progress)`` is
     :func:`lookupmpc.runner._run`; ``acc.x`` holds the controls solved so far (stored points
@@ -342,7 +351,7 @@ def run_phases(
         x0, found = warm_starts(
             problem.shape, acc.x, points, bounds.lower, bounds.upper, phase.coarser
         )
-        if not found.all():  # every neighbour failed: a cold start
+        if not found.all():  # every neighbour failed: from the controls' initial values
             x0[~found] = bounds.initial
         x0 = snap_to_mesh(x0, bounds.initial, spacing, bounds.lower, bounds.upper)
         starts = np.full((values.shape[0], x0.shape[1]), np.nan)
