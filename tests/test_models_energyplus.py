@@ -293,6 +293,54 @@ def test_plant_with_constant_controller_reproduces_the_schedule():
     assert sum(totals) < reference["hvac_kwh"] * 0.9
 
 
+def test_plant_run_in_the_callback_equals_stepping_from_another_thread():
+    """run() calls the controller inside EnergyPlus's callback; reset/step hand off between
+    threads: the same controls, outputs and states, and a controller's error keeps its type."""
+    model = office(
+        actuators=[
+            {"actuator": ["Schedule:Compact", "Schedule Value", "CLGSETP_SCH"], "value": "clg"}
+        ],
+    )
+
+    def make():
+        return EnergyPlusPlant(
+            model,
+            step_hours=3.0,
+            period=("07-15", "07-15"),
+            day_of_week="Tuesday",
+            states={"temp_core": ["Zone Mean Air Temperature", "Core_ZN"]},
+        )
+
+    class Varying:
+        name = "varying"
+
+        def step(self, observation):  # reacts to the time and to the observed state
+            t, core = observation["t"], observation.get("temp_core", 24.0)
+            return {"clg": 23.0 + (t // 3) % 3 + (0.5 if core > 24.5 else 0.0)}
+
+    inline = make().run(Varying())
+    stepped = make()
+    last = stepped.reset()
+    rows = []
+    for k in range(8):
+        u = Varying().step({**last, "t": 3.0 * k})
+        last = stepped.step(u, {})
+        rows.append({**u, **last})
+    stepped.close()
+    assert inline.sizes["time"] == 8
+    assert len(set(np.round(inline["clg"].values, 6))) >= 3  # the controls really varied
+    for key in ("clg", "hvac_kwh", "temp_core"):
+        np.testing.assert_allclose(inline[key].values, [r[key] for r in rows], rtol=1e-12)
+
+    class Broken:
+        def step(self, observation):
+            raise ZeroDivisionError("controller bug")
+
+    with pytest.raises(ZeroDivisionError, match="controller bug"):
+        make().run(Broken())
+    model.close()
+
+
 def test_keep_runs_keeps_the_run_folder(monkeypatch):
     monkeypatch.setenv("LOOKUPMPC_KEEP_RUNS", "1")
     model = office(horizon=1)

@@ -1740,23 +1740,30 @@ class EnergyPlusPlant:
     # -- the EnergyPlus thread
     def _hand_off(self, run: _Run, t: float) -> None:
         """Called from EnergyPlus at a step boundary: report, then wait for controls."""
-        ex = run.api.exchange
-        self._boundary_states = {
-            name: float(ex.get_variable_value(run.state, run._handles[("variable", *var)]))
-            for name, var in self._state_vars.items()
-        }
+        self._boundary_states = self._states_now(run)
         self._from_plant.put(("step", t))
         msg = self._to_plant.get()
         if msg is None:
             run.stopped = True
             return
-        self._controls = msg
+        self._apply(run, t, msg)
+
+    def _states_now(self, run: _Run) -> dict[str, float]:
+        ex = run.api.exchange
+        return {
+            name: float(ex.get_variable_value(run.state, run._handles[("variable", *var)]))
+            for name, var in self._state_vars.items()
+        }
+
+    def _apply(self, run: _Run, t: float, controls: Mapping[str, float]) -> None:
+        """The controls of the step starting at ``t`` go to the actuators' inputs."""
+        self._controls = dict(controls)
         for spec, env in run.actuators:
             env.clear()
-            env.update(msg)
+            env.update(controls)
             if spec.start is not None and spec.length is not None:
-                env["_start"] = t + spec.start(msg)
-                env["_length"] = spec.length(msg)
+                env["_start"] = t + spec.start(controls)
+                env["_length"] = spec.length(controls)
 
     def _target(self, run: _Run, args: list[str]) -> None:
         try:
@@ -1768,6 +1775,19 @@ class EnergyPlusPlant:
     def reset(self, initial_state: Mapping[str, float] | None = None) -> dict[str, float]:
         """Start EnergyPlus over the period; returns the states at its start."""
         self.close()
+        run, args = self._prepare_run(self._hand_off)
+        self._to_plant = queue.Queue()
+        self._from_plant = queue.Queue()
+        self._thread = threading.Thread(target=self._target, args=(run, args), daemon=True)
+        self._thread.start()
+        kind, value = self._wait()
+        if kind != "step":
+            raise ModelError(self._failure(kind, value))
+        self._mark, self._origin, self.time = 0, 0.0, 0.0
+        return dict(self._boundary_states)
+
+    def _prepare_run(self, hand_off: Callable[[_Run, float], None]) -> tuple[_Run, list[str]]:
+        """The run over the period (not started) and its EnergyPlus arguments."""
         m = self.model
         if not m._ready:
             m.setup()
@@ -1792,20 +1812,11 @@ class EnergyPlusPlant:
             acts.append((spec, e))
         series = [s for o in m.output_specs for s in o.series()]
         series += [("variable", *v) for v in self._state_vars.values()]
-        run = _Run(m._api_obj, acts, series, 0.0, None, hand_off=self._hand_off,
+        run = _Run(m._api_obj, acts, series, 0.0, None, hand_off=hand_off,
                    step_hours=self.step_hours, need_weekday=m.needs_weekday)  # fmt: skip
         self._folder = m._run_dir()
         self._run = run
-        self._to_plant = queue.Queue()
-        self._from_plant = queue.Queue()
-        args = ["-w", str(epw), "-d", str(self._folder), str(idf)]
-        self._thread = threading.Thread(target=self._target, args=(run, args), daemon=True)
-        self._thread.start()
-        kind, value = self._wait()
-        if kind != "step":
-            raise ModelError(self._failure(kind, value))
-        self._mark, self._origin, self.time = 0, 0.0, 0.0
-        return dict(self._boundary_states)
+        return run, ["-w", str(epw), "-d", str(self._folder), str(idf)]
 
     def _wait(self) -> tuple[str, Any]:
         try:
@@ -1872,6 +1883,10 @@ class EnergyPlusPlant:
     ) -> Any:
         """Closed loop over the period: ``controller.step(observe(t, last)) -> controls``.
 
+        The controller runs inside EnergyPlus's step-boundary callback, in the calling
+        thread: no thread hand-off per step (:meth:`reset` / :meth:`step` hand off between
+        two threads, about 0.5 ms per step). Same results as stepping.
+
         Parameters
         ----------
         controller : Controller
@@ -1891,18 +1906,63 @@ class EnergyPlusPlant:
         import xarray as xr
 
         t0 = time.perf_counter()
-        last: dict[str, float] = dict(self.reset())
+        self.close()
         n = self.n_steps if n_steps is None else min(n_steps, self.n_steps)
         records: list[dict[str, float]] = []
+        pending: dict[str, float] = {}
         ctrl_time = 0.0
-        for k in range(n):
-            t = k * self.step_hours
+
+        def finish_step(run: _Run) -> dict[str, float]:
+            # the outputs of the step that just ended, as step() returns them
+            end = len(run.rows)
+            table = _table(run.rows[self._mark : end], run.series)
+            origin = len(records) * self.step_hours
+            out = reduce_outputs(self.model.output_specs, table, origin, self.step_hours, pending)
+            out.update(self._read_states(end))
+            self._mark = end
+            records.append({**pending, **out})
+            return out
+
+        raised: list[BaseException] = []
+
+        def inline(run: _Run, t: float) -> None:
+            try:
+                step_boundary(run, t)
+            except BaseException as exc:  # re-raised below, with its own type and traceback
+                raised.append(exc)
+                raise
+
+        def step_boundary(run: _Run, t: float) -> None:
+            # EnergyPlus calls this at each step boundary, in this thread: no hand-off
+            nonlocal ctrl_time
+            last = finish_step(run) if pending else self._states_now(run)
+            if len(records) >= n:
+                run.stopped = True
+                return
             obs = dict(observe(t, last)) if observe is not None else {**last, "t": t}
             c0 = time.perf_counter()
             controls = {key: float(np.asarray(v)) for key, v in controller.step(obs).items()}
             ctrl_time += time.perf_counter() - c0
-            last = self.step(controls, None)
-            records.append({**controls, **last})
+            pending.clear()
+            pending.update(controls)
+            self._apply(run, t, controls)
+            # the step's wall-time limit excludes the controller's share, as in step()
+            run.deadline = time.perf_counter() + self.timeout
+
+        run, args = self._prepare_run(inline)
+        self._mark = 0
+        run.deadline = time.perf_counter() + self.timeout
+        try:
+            rc = run.run(args, run.series)
+            if raised:
+                raise raised[0]
+            if run.error is not None or run.timed_out or (rc != 0 and not run.stopped):
+                kind, value = ("timeout", self.timeout) if run.timed_out else ("done", rc)
+                raise ModelError(self._failure(kind, value))
+            if pending and len(records) < n:  # the period's last step ended with the run
+                finish_step(run)
+        finally:
+            self._run = None
         self.close()
         times = np.arange(len(records)) * self.step_hours
         keys = list(records[0]) if records else []
