@@ -21,7 +21,8 @@ Examples::
     .venv/bin/python benchmarks/slab_summer.py --store slab.sqlite --period 06-01 09-30 \\
         --controllers basecase1 basecase2 lookup full_charge no_charge --with summer_mpc.json
 
-The lookup needs ``--store`` (or ``$LOOKUPMPC_SLAB_TABLE``, a solved table).
+The lookup needs ``--store``, ``--table`` (a solved table, e.g. the ``.nc`` a ``--store`` run
+wrote) or ``$LOOKUPMPC_SLAB_TABLE``; ``--controllers`` with no name only solves.
 """
 
 from __future__ import annotations
@@ -62,13 +63,21 @@ def solve(store: Path) -> Any:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", type=Path, help="result store of the full table (solved here)")
+    ap.add_argument("--table", type=Path, help="a solved table (the .nc a --store run writes)")
     ap.add_argument("--period", nargs=2, default=("07-12", "07-18"), metavar=("FIRST", "LAST"))
-    ap.add_argument("--controllers", nargs="+", default=list(ALL), choices=ALL)
+    ap.add_argument("--controllers", nargs="*", default=list(ALL), choices=ALL,
+                    help="none: only solve")  # fmt: skip
     ap.add_argument("--json", type=Path, help="write the rows here")
     ap.add_argument("--with", dest="earlier", type=Path, nargs="*", default=[],
                     help="rows of earlier runs of the same period to merge")  # fmt: skip
     args = ap.parse_args()
     table = solve(args.store) if args.store is not None else None
+    if args.table is not None:
+        from lookupmpc.table import open_table
+
+        table = open_table(args.table)
+    if not args.controllers:
+        return
     period = tuple(args.period)
     print(f"2. Closed loop {period[0]}..{period[1]}: {' '.join(args.controllers)}"
           f" (load {os.getloadavg()[0]:.1f})", flush=True)  # fmt: skip
@@ -82,6 +91,11 @@ def main() -> None:
               f" {row['dissertation_mean_ppd']})  mean length"
               f" {row.get('mean_length_h', 0):.1f} h  wall {row['seconds']:.0f} s"
               f"  load {row['load_after']:.1f}", flush=True)  # fmt: skip
+        if "state_miss_floor" in row:  # MPC3's model against the plant at 21:00
+            print(
+                f"   {'':12s} model - plant at the decisions: floor within"
+                f" {row['state_miss_floor']:.4f} K, air within {row['state_miss_zone']:.4f} K"
+            )
     for path in args.earlier:
         for row in json.loads(path.read_text()):
             if row["period"] == f"{period[0]}..{period[1]}":

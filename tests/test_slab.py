@@ -6,11 +6,14 @@ the case's solver, and a one-week closed loop on the EnergyPlus co-simulation pl
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from lookupmpc.cases import CASES, STUDIES, slab, slab_study
 from lookupmpc.control import LookupController
+from lookupmpc.models import model_from_spec
 from lookupmpc.optimize.base import OptimizerSettings
 
 AXES = {
@@ -121,10 +124,11 @@ def test_mpc3_replays_the_closed_loops_history():
     d = res["decisions"]
     assert len(d) == len(ctrl.nights) == 2
     assert [h[1:] for h in ctrl.history] == list(zip(d["start"], d["length"], strict=True))
-    for night, (_, row) in zip(ctrl.nights, d.iterrows(), strict=True):
-        assert night["temp_floor_decision"] == pytest.approx(row["temp_floor"], abs=0.01)
-        zone = row["temp_floor"] + row["dtemp_zone"]
-        assert night["temp_zone_decision"] == pytest.approx(zone, abs=0.01)
+    # within 0.05 K, not exactly: EnergyPlus's sun positions (shading updated every 20 days
+    # by default) depend on the run period's end, which differs between plant and model
+    miss = slab_study.state_miss(ctrl, d)
+    assert miss["state_miss_floor"] < 0.05 and miss["state_miss_zone"] < 0.05
+    for night in ctrl.nights:
         assert 0.0 <= night["length"] <= 10.0 and np.isfinite(night["ppd"])
     assert ctrl.history[0][2] > 1.0  # the first night charged: the history matters
     # the second night's model without the first night's charge starts from another state
@@ -137,3 +141,28 @@ def test_mpc3_replays_the_closed_loops_history():
         bare.model.close()
     assert not ev.errors
     assert ev.outputs["temp_floor_decision"][0] > ctrl.nights[1]["temp_floor_decision"] + 0.2
+
+
+def test_mpc3_state_miss_comes_from_the_shading_period(tmp_path):
+    # the same day simulated in runs that end 0 or 5 days later: with EnergyPlus's default
+    # shading (sun positions averaged over 20-day periods, cut at the run period's end) the
+    # 21:00 states differ slightly; with the shading updated every day they are identical
+    idf = tmp_path / "daily_shading.idf"
+    idf.write_text(
+        Path(slab.IDF).read_text() + "\nShadowCalculation,PolygonClipping,Periodic,1,15000;\n"
+    )
+    floors = {}
+    for name, path in (("default", slab.IDF), ("daily", str(idf))):
+        for extra in (0.0, 120.0):
+            spec = slab_study.mpc3_problem([], 196, first_day=196).model.to_spec()
+            spec.update(idf=path, horizon=spec["horizon"] + extra)
+            model = model_from_spec(spec)
+            try:
+                controls = {"start": np.array([0.0]), "length": np.array([0.0])}
+                ev = model.evaluate({"day_of_year": np.array([196.0])}, controls)
+            finally:
+                model.close()
+            assert not ev.errors
+            floors[name, extra] = float(ev.outputs["temp_floor_decision"][0])
+    assert floors["daily", 0.0] == floors["daily", 120.0]
+    assert 1e-4 < abs(floors["default", 0.0] - floors["default", 120.0]) < 0.05

@@ -32,7 +32,15 @@ import numpy as np
 from ..exceptions import ModelError, SpecError
 from . import slab
 
-__all__ = ["DISSERTATION", "HISTORY_DAYS", "Mpc3", "mpc2_problem", "mpc3_problem", "run_study"]
+__all__ = [
+    "DISSERTATION",
+    "HISTORY_DAYS",
+    "Mpc3",
+    "mpc2_problem",
+    "mpc3_problem",
+    "run_study",
+    "state_miss",
+]
 
 #: Mean summer occupied PPD of the East zone [%], dissertation Tables 6-7.
 DISSERTATION = {"basecase1": 11.71, "basecase2": 11.12, "lookup": 10.84, "mpc1": 10.33,
@@ -313,6 +321,8 @@ def run_study(
         k = dict(res["kpis"])
         k.update(period=f"{per[0]}..{per[1]}", seconds=time.perf_counter() - t,
                  dissertation_mean_ppd=DISSERTATION.get(name))  # fmt: skip
+        if isinstance(ctrl, Mpc3):
+            k.update(state_miss(ctrl, res["decisions"]))
         problem = getattr(getattr(ctrl, "mpc", ctrl), "problem", None)
         if problem is not None:
             problem.model.close()
@@ -331,7 +341,8 @@ def run_study(
         "rows": [{"controller": n, **r} for n, r in rows.items()],
         "captured_percent": captured,
         "units": {"mean_ppd": "%", "max_ppd": "%", "hours_above_10": "h", "seconds": "s",
-                  "mean_length_h": "h", "mean_start_h": "h"},
+                  "mean_length_h": "h", "mean_start_h": "h", "state_miss_floor": "K",
+                  "state_miss_zone": "K"},
     }  # fmt: skip
     if tab is not None:
         out["table"] = {
@@ -339,6 +350,20 @@ def run_study(
             "distinct_points": int(tab.dataset.attrs.get("distinct_points", np.prod(tab.shape))),
         }
     return out
+
+
+def state_miss(ctrl: Mpc3, decisions: Any) -> dict[str, float]:
+    """How far MPC3's model was from the plant at the decisions: the largest absolute
+    difference over the nights of the East floor (``state_miss_floor``) and air
+    (``state_miss_zone``) temperatures at 21:00 [K]."""
+    floor = np.array([n["temp_floor_decision"] for n in ctrl.nights])
+    zone = np.array([n["temp_zone_decision"] for n in ctrl.nights])
+    plant_floor = decisions["temp_floor"].to_numpy(dtype=float)
+    plant_zone = plant_floor + decisions["dtemp_zone"].to_numpy(dtype=float)
+    return {
+        "state_miss_floor": float(np.max(np.abs(floor - plant_floor))),
+        "state_miss_zone": float(np.max(np.abs(zone - plant_zone))),
+    }
 
 
 class _Mpc2:
