@@ -12,7 +12,10 @@ Both sides in one process:
 * **point by point**: the same optimizer on one grid point at a time (a sample of points,
   extrapolated to the grid), which is how a per-point black-box loop calls the model.
 
-Also the online main problems: seconds and evaluations per plan.
+Also the online main problems: seconds and evaluations per plan; and section 7.9.2's
+extension of the chilled-water case, the 1-chiller sub-table (solved beside the 2-chiller one,
+:func:`lookupmpc.cases.chilled_water.solve_chillers`) and the nightly main problem over both
+tables (the choice of 1 or 2 chillers at each candidate charge).
 
 Run: ``.venv/bin/python benchmarks/bench_decomposition.py [--sample 40]``.
 """
@@ -85,19 +88,35 @@ def main() -> None:
         f" s/plan {np.mean(evals):6.1f} evaluations/plan"
     )
     cw_table = bench("chilled water (Table 11)", cw.problem(), args.sample, "about 270 CPU-h")
+    t0 = time.perf_counter()
+    chillers = cw.solve_chillers(cw_table)  # reuses cw_table for 2 chillers: solves 1 chiller
+    seconds = time.perf_counter() - t0
+    one = chillers.tables[1.0].summary()
+    per_point, nfev_point = _per_point(cw.problem(n_chillers=1, charge_required=True), args.sample)
+    print(f"  1-chiller table (7.9.2): {one['points']} points, {one['failed']} infeasible")
+    print(
+        f"  batched solve        {seconds:8.1f} s   {one['evaluations'] / one['points']:7.1f}"
+        " evaluations/point"
+    )
+    print(
+        f"  point by point       {per_point * one['points']:8.1f} s   {nfev_point:7.1f}"
+        f" evaluations/point  (extrapolated from {args.sample} points)"
+    )
     frame = cw.annual_disturbances()
     nights = cw.nightly_conditions(frame)
-    mp = cw.main_problem(TableModel(table=cw_table), nights=3)
     starts = np.flatnonzero(frame["hour"].to_numpy() == cw.PLAN_HOUR)[::30]
-    times, evals = [], []
-    for pos in starts:
-        plan = mp.solve(cw.forecast_at(frame, nights, int(pos), 3, {"h": 0.3, "temp_warm": 12.0}))
-        times.append(plan.seconds)
-        evals.append(plan.nfev)
-    print(
-        f"  nightly main problem {np.mean(times):8.3f}"
-        f" s/plan {np.mean(evals):6.1f} evaluations/plan (N = 3)"
-    )
+    for label, sub in (("2 chillers", cw_table), ("1 or 2 chillers", chillers)):
+        mp = cw.main_problem(TableModel(table=sub), nights=3)
+        times, evals = [], []
+        for pos in starts:
+            state = {"h": 0.3, "temp_warm": 12.0}
+            plan = mp.solve(cw.forecast_at(frame, nights, int(pos), 3, state))
+            times.append(plan.seconds)
+            evals.append(plan.nfev)
+        print(
+            f"  nightly main problem {np.mean(times):8.3f}"
+            f" s/plan {np.mean(evals):6.1f} evaluations/plan (N = 3, {label})"
+        )
 
 
 if __name__ == "__main__":
