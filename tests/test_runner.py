@@ -213,3 +213,13 @@ def test_affects_optimum_is_in_the_spec_and_the_hash_of_other_specs_is_unchanged
     spec["conditions"][1]["affects_optimum"] = "no"
     with pytest.raises(SpecError, match=r"conditions\['later'\]\.affects_optimum: expected true"):
         Problem.from_dict(spec)
+
+
+def test_cli_solve_says_how_many_points_were_optimized(tmp_path, capsys):
+    from lookupmpc.cli import main
+
+    spec = tmp_path / "forecast.toml"
+    spec.write_text(_forecast_problem(False).to_toml(), encoding="utf-8")
+    assert main(["solve", str(spec), "--out", str(tmp_path / "t.nc"), "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "36 points (12 optimized, copied along the conditions declared" in printed

@@ -255,8 +255,14 @@ def solve(
             }
         )
     else:
+        distinct = (
+            f" ({s['distinct_points']} optimized, copied along the conditions declared"
+            " affects_optimum = false)"
+            if "distinct_points" in s
+            else ""
+        )
         typer.echo(
-            f"{out}: {s['points']} points, {s['ok']} ok, {s['failed']} failed,"
+            f"{out}: {s['points']} points{distinct}, {s['ok']} ok, {s['failed']} failed,"
             f" {table.dataset.attrs.get('from_store', 0)} from the store,"
             f" {s.get('evaluations', 0)} evaluations, {s['solve_seconds']:.2f} s"
         )

@@ -353,7 +353,7 @@ class LookupTable:
         }
         if "nfev" in self._ds:
             out["evaluations"] = int(np.nansum(self._ds["nfev"].values))
-        for key in ("solve_seconds", "problem_hash"):
+        for key in ("solve_seconds", "problem_hash", "distinct_points"):
             if key in self._ds.attrs:
                 out[key] = self._ds.attrs[key]
         obj = np.asarray(self._ds[self.objective].values, dtype=float)
