@@ -59,6 +59,19 @@ def test_phases_cover_the_grid_once_with_neighbours_solved_first() -> None:
         solved[ph.points] = truth[ph.points]
 
 
+def test_warm_starts_interpolate_in_the_axis_values_of_an_irregular_grid() -> None:
+    axis = np.array([0.0, 1.0, 4.0, 5.0, 6.0])  # a refined axis: index 1 is near index 0
+    solved = np.full((5, 1), np.nan)
+    solved[[0, 2, 4], 0] = 2.0 * axis[[0, 2, 4]]  # an optimum linear in the condition
+    x0, found = ws.warm_starts(
+        (5,), solved, np.array([1, 3]), np.zeros(1), np.full(1, 99.0), 2, [axis]
+    )
+    assert found.all()
+    np.testing.assert_allclose(x0[:, 0], 2.0 * axis[[1, 3]])  # in indices: 4.0 and 10.0
+    x0_idx, _ = ws.warm_starts((5,), solved, np.array([1, 3]), np.zeros(1), np.full(1, 99.0), 2)
+    np.testing.assert_allclose(x0_idx[:, 0], [4.0, 10.0])
+
+
 def test_warm_starts_leave_failed_neighbours_out() -> None:
     shape = (5, 3)
     solved = np.full((15, 1), np.nan)

@@ -34,7 +34,7 @@ The starting point of each warm-started point travels to
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
@@ -137,14 +137,19 @@ def coarse_mask(shape: tuple[int, ...], stride: int = STRIDE) -> NDArray[np.bool
     return np.asarray(mask, dtype=bool).reshape(-1)
 
 
-def _bracket(size: int, stride: int) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[Any]]:
+def _bracket(
+    size: int, stride: int, axis_values: NDArray[np.float64] | None = None
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[Any]]:
     """Per index of an axis: the coarse indices at or below and at or above it, and the
-    interpolation weight of the one above."""
+    interpolation weight of the one above (in the axis values if given, else in indices)."""
     coarse = np.flatnonzero(coarse_mask((size,), stride))
     i = np.arange(size)
     lo = coarse[np.searchsorted(coarse, i, side="right") - 1]
     hi = coarse[np.searchsorted(coarse, i, side="left")]
-    weight = np.where(hi > lo, (i - lo) / np.maximum(hi - lo, 1), 0.0)
+    v = i.astype(float) if axis_values is None else np.asarray(axis_values, dtype=float)
+    span = v[hi] - v[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        weight = np.where((hi > lo) & (span != 0), (v - v[lo]) / np.where(span != 0, span, 1), 0.0)
     return lo, hi, weight
 
 
@@ -223,14 +228,16 @@ def warm_starts(
     lower: NDArray[np.float64],
     upper: NDArray[np.float64],
     coarser: int = STRIDE,
+    axes: Sequence[NDArray[np.float64]] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
     """Starts of ``points`` from their solved neighbours on the ``coarser`` sub-grid.
 
     Along each *odd* axis of a point (its index is not on the ``coarser`` sub-grid), the
-    linear interpolation, in grid indices, of the optima of its two neighbours there (the
-    bracketing indices on that sub-grid, the other indices unchanged); the start is the mean
-    over its odd axes. Failed neighbours (NaN) are left out and the weights of the others
-    renormalized. For an optimum linear in the grid indices the start is exact.
+    linear interpolation, in the axis values (grid indices without ``axes``), of the optima
+    of its two neighbours there (the bracketing indices on that sub-grid, the other indices
+    unchanged); the start is the mean over its odd axes. Failed neighbours (NaN) are left out
+    and the weights of the others renormalized. For an optimum linear in the conditions the
+    start is exact, on irregular (refined) axes too.
 
     Parameters
     ----------
@@ -245,6 +252,8 @@ def warm_starts(
         Control bounds (the start is clipped to them).
     coarser : int
         Stride of the sub-grid the neighbours are on.
+    axes : sequence of ndarray, optional
+        Values of each grid axis (the interpolation weights); default: the indices.
 
     Returns
     -------
@@ -262,7 +271,7 @@ def warm_starts(
     for axis, size in enumerate(shape):
         i = idx[axis]
         odd = ~coarse_mask((size,), coarser)[i]
-        lo, hi, w = _bracket(size, coarser)
+        lo, hi, w = _bracket(size, coarser, None if axes is None else axes[axis])
         for neighbour, weight in ((lo[i], 1.0 - w[i]), (hi[i], w[i])):
             at = idx.copy()
             at[axis] = neighbour
@@ -341,6 +350,7 @@ def run_phases(
     spacing = bounds.step / float(warm.mesh_size_divider) ** warm.initial_mesh_size_exponent
     pending = np.zeros(values.shape[0], dtype=bool)
     pending[todo] = True
+    axes = [c.array for c in problem.conditions]
     for phase in phases(problem.shape):
         points = phase.points[pending[phase.points]]  # stored points count as solved
         if not points.size:
@@ -349,7 +359,7 @@ def run_phases(
             run(problem, executor, db, acc, values, points, keys, chunk_size, progress)
             continue
         x0, found = warm_starts(
-            problem.shape, acc.x, points, bounds.lower, bounds.upper, phase.coarser
+            problem.shape, acc.x, points, bounds.lower, bounds.upper, phase.coarser, axes
         )
         if not found.all():  # every neighbour failed: from the controls' initial values
             x0[~found] = bounds.initial
