@@ -192,6 +192,14 @@ def test_one_chiller_table_is_infeasible_beyond_its_capacity(reduced_table, chil
     assert np.all(np.isnan(ds["objective"].values[short]))
     # where it is feasible the charge is delivered, in full
     np.testing.assert_array_less(ds["shortfall"].values[~short], SHORTFALL_TOLERANCE)
+    # the discrete problem takes the number of chillers as a control (an array per point)
+    discrete = cw.problem(grid=GRID, discrete=True)
+    assert discrete.control_names == ("t_start", "temp_cws", "n_chillers")
+    out = discrete.evaluate(
+        {"q_charge": 20.0, "temp_wb_min": 6.0, "temp_wb_range": 6.0, "temp_warm_10pm": 16.0},
+        {"t_start": 0.0, "temp_cws": 18.0, "n_chillers": np.array([1.0, 2.0])},
+    )
+    assert out["t_stop"][0] / out["t_stop"][1] == pytest.approx(2.0, rel=0.1)
 
 
 def test_main_problem_picks_the_chillers_of_least_interpolated_energy(chiller_tables) -> None:

@@ -260,9 +260,12 @@ def problem(
     if unknown:
         raise TypeError(f"unknown chilled-water parameters {sorted(unknown)}")
     curves = dict(night_profile(weather) if curves is None else curves)
+    fixed = {**ChilledWaterParameters().to_dict(), **curves, **parameters}
+    if discrete:  # a control, not a parameter (solve_discrete fixes it as one per table)
+        fixed.pop("n_chillers")
     model = PythonModel(
         MODEL_FUNCTION,
-        parameters={**ChilledWaterParameters().to_dict(), **curves, **parameters},
+        parameters=fixed,
         vectorized=True,
         outputs={k: units for k, (units, _) in CHILLED_WATER_OUTPUTS.items()},
     )
