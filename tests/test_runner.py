@@ -73,7 +73,7 @@ def test_store_refuses_another_problem(quad_problem, tmp_path):
     assert np.all(table.dataset["f"].values >= 1.0)
 
 
-def test_refined_grid_reuses_shared_points(quad_problem, tmp_path):
+def test_refined_grid_reuses_shared_points(quad_problem, tmp_path, capsys):
     from lookupmpc import Condition
 
     path = tmp_path / "run.sqlite"
@@ -86,7 +86,23 @@ def test_refined_grid_reuses_shared_points(quad_problem, tmp_path):
     fine = lookupmpc.solve(quad_problem, executor=1, store=path)
     with ResultStore(path) as db:
         assert db.status()["points"] == 50  # 25 reused, 25 new
+    again = lookupmpc.solve(coarse, executor=1, store=path)  # all from the store
+    assert again.dataset.attrs["from_store"] == 25
+    with ResultStore(path) as db:
+        info = db.status()
+    # the store's spec is the last grid solved, the coarse one: all 25 of its points are
+    # done, and 25 more of the finer grid are in the store
+    assert info["points"] == 50
+    assert info["grid_points"] == 25 and info["grid_points_done"] == 25
+    assert info["eta_seconds"] is None
     assert fine.summary()["ok"] == 50
+
+    from lookupmpc.cli import _print_status
+
+    _print_status(info)
+    assert "points done: 25 of 25 (50 ok, 0 failed; 25 more of other grids in the store)" in (
+        capsys.readouterr().out
+    )
 
 
 def test_failed_points_are_recorded_and_the_run_goes_on(quad_problem, tmp_path):

@@ -305,9 +305,9 @@ def status(
         else:
             _print_status(info)
         total = info.get("grid_points")
-        # A store shared by several grids (refinement) may hold more points than the grid of
-        # its first spec: stop once the count has reached it and stopped changing.
-        done = bool(total) and info["points"] >= total and info["points"] == last_count
+        # A store shared by several grids (refinement) holds points of the other grids too:
+        # stop once the spec's grid is complete and the count stopped changing.
+        done = bool(total) and info["grid_points_done"] >= total and info["points"] == last_count
         if not watch or done:
             return
         last_count = info["points"]
@@ -326,9 +326,15 @@ _STATUS_UNITS = {
 
 def _print_status(info: dict[str, Any]) -> None:
     total = info.get("grid_points")
-    done = f"{info['points']}" + (f" of {total}" if total else "")
+    on_grid = info.get("grid_points_done", info["points"])
+    done = f"{on_grid}" + (f" of {total}" if total else "")
+    other = info["points"] - on_grid
     typer.echo(f"problem: {info.get('problem')}  hash: {str(info['problem_hash'])[:12]}")
-    typer.echo(f"points done: {done} ({info['ok']} ok, {info['failed']} failed)")
+    typer.echo(
+        f"points done: {done} ({info['ok']} ok, {info['failed']} failed"
+        + (f"; {other} more of other grids in the store" if other > 0 else "")
+        + ")"
+    )
     rate = info.get("points_per_second")
     eta = info.get("eta_seconds")
     typer.echo(

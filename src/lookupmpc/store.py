@@ -11,6 +11,7 @@ file refuses results of a different problem.
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 import time
 from collections.abc import Iterable, Sequence
@@ -301,22 +302,29 @@ class ResultStore:
         }
         spec = self.meta("spec")
         dims: list[str] = []
+        out["grid_points_done"] = out["points"]
         if spec is not None:
             data = json.loads(spec)
             out["problem"] = data.get("problem", {}).get("name")
-            n = 1
+            axes: list[set[float]] = []
             for c in data.get("conditions", []):
+                values = [float(v) for v in c.get("values", [])]
                 # an axis the optimum does not depend on is solved at its first value only
-                n *= len(c.get("values", [])) if c.get("affects_optimum", True) else 1
+                axes.append(set(values if c.get("affects_optimum", True) else values[:1]))
                 dims.append(str(c.get("name")))
-            out["grid_points"] = n
+            out["grid_points"] = math.prod(len(a) for a in axes)
+            # a store shared by refined grids also holds points of other grids
+            out["grid_points_done"] = sum(
+                1
+                for (key,) in self._conn.execute("SELECT key FROM points")
+                if _on_grid(json.loads(key), axes)
+            )
         elapsed = out["elapsed_seconds"]
         out["points_per_second"] = out["points"] / elapsed if elapsed > 0 else None
         total = out.get("grid_points")
+        done = out["grid_points_done"]
         rate = out["points_per_second"]
-        out["eta_seconds"] = (
-            (total - out["points"]) / rate if total and rate and total > out["points"] else None
-        )
+        out["eta_seconds"] = (total - done) / rate if total and rate and total > done else None
         out["last_finished_at"] = last
         errors = self._conn.execute(
             "SELECT key, error FROM points WHERE status = 'failed' LIMIT 5"
@@ -342,3 +350,10 @@ class ResultStore:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _on_grid(values: list[float], axes: list[set[float]]) -> bool:
+    """True if the condition values of a stored point lie on the grid of ``axes``."""
+    return len(values) == len(axes) and all(
+        float(v) in a for v, a in zip(values, axes, strict=True)
+    )
