@@ -280,3 +280,34 @@ def test_facade_warm_starts_meet_the_issue_target(facade_runs) -> None:
     # the coarse sub-grid is the cold search's
     coarse = ws.coarse_mask(base.shape, ws.strides(base.shape)[0])
     np.testing.assert_array_equal(nfev_hot[coarse], nfev_cold[coarse])
+
+
+def test_mesh_expansion_polls_the_extra_directions_of_settings_poll() -> None:
+    """On the valley floor of ``|x1 - x2| + 0.1 |x1 + x2 - 1|`` no coordinate step descends."""
+
+    def valley(x: np.ndarray, point: np.ndarray) -> np.ndarray:
+        return np.abs(x[:, 0] - x[:, 1]) + 0.1 * np.abs(x[:, 0] + x[:, 1] - 1.0)
+
+    start = np.zeros((1, 2))
+    found = {}
+    for poll in ("coordinate", "diagonal", "rotating"):
+        settings = OptimizerSettings(poll=poll, number_of_step_reduction=4)
+        found[poll] = expanding_search(valley, 1, _bounds(), settings, x0=start)
+    np.testing.assert_array_equal(found["coordinate"].x, start)  # stalled at the start
+    for poll in ("diagonal", "rotating"):
+        np.testing.assert_allclose(found[poll].x[0], [0.5, 0.5], atol=0.1 / 4**4)
+        assert found[poll].fun[0] < 1e-3 < found["coordinate"].fun[0]
+
+
+def test_mesh_expansion_through_minimize_with_several_starts() -> None:
+    from lookupmpc.optimize import minimize
+
+    one = OptimizerSettings(poll="coordinate", options={"mesh_expansion": True})
+    three = dataclasses.replace(one, n_starts=3, seed=4)
+    single = minimize(_separable, 4, _bounds(), one)
+    multi = minimize(_separable, 4, _bounds(), three)
+    direct = expanding_search(_separable, 4, _bounds(), one)
+    np.testing.assert_array_equal(single.x, direct.x)  # the option selects this search
+    assert np.all(multi.fun <= single.fun) and np.all(multi.nfev > single.nfev)
+    with pytest.raises(ValueError, match="mesh_expansion"):
+        minimize(_separable, 1, _bounds(), dataclasses.replace(one, options={"mesh_expansion": 2}))

@@ -11,7 +11,10 @@ size parameter is coarsened after successful iterations; MADS does the same), an
 it as GenOpt's GPS does (GenOpt manual, section 5.1) when a complete poll fails:
 
 * the poll directions are GenOpt's coordinate directions ``+-e_i``, tried opportunistically
-  in GenOpt's order (each coordinate first in the direction that last succeeded for it);
+  in GenOpt's order (each coordinate first in the direction that last succeeded for it),
+  then the extra directions of ``settings.poll`` on the current mesh (none for
+  ``"coordinate"``, the warm starts' poll; ``+-e_i +- e_j`` and the rotated ones otherwise,
+  :func:`~.hooke_jeeves.poll_directions`);
 * a trial is accepted on strict decrease, and the next trial repeats the successful
   direction; after :data:`EXPAND_AFTER` successes in a row in one direction the mesh is
   expanded by one level (``MeshSizeDivider`` times coarser), at most :data:`EXPANSION`
@@ -19,7 +22,11 @@ it as GenOpt's GPS does (GenOpt manual, section 5.1) when a complete poll fails:
 * the mesh is refined by one level when all ``2 m`` directions failed in a row (a complete
   poll around one point, on one mesh), and the search stops when that happens on the finest
   mesh (``NumberOfStepReduction`` levels below the initial one), or at ``max_evaluations``
-  (evaluations) or ``max_iterations`` (polls of ``2 m`` trials).
+  (evaluations) or ``max_iterations`` (complete polls' worth of trials).
+
+Measured cold, from the controls' initial values (not a default: on the off-axis kinks of
+``tests/analytic.py`` ``kinked3`` the expansion costs more than it saves), and as the warm
+search in ``benchmarks/bench_warmstart.py``.
 
 Every point is an integer vector on the finest mesh (:class:`~._mesh.Mesh`), so the cache
 keys are exact; with ``options["cache"]`` (default on) a point is evaluated once per problem
@@ -50,6 +57,7 @@ from lookupmpc.optimize.base import (
     ControlBounds,
     OptimizerSettings,
 )
+from lookupmpc.optimize.hooke_jeeves import poll_directions
 
 __all__ = ["EXPAND_AFTER", "EXPANSION", "expanding_search"]
 
@@ -87,7 +95,8 @@ def expanding_search(
     settings : OptimizerSettings
         ``mesh_size_divider``, ``initial_mesh_size_exponent``,
         ``mesh_size_exponent_increment``, ``number_of_step_reduction`` (the mesh levels, as
-        GenOpt's), ``max_iterations``, ``max_evaluations`` and ``options["cache"]``.
+        GenOpt's), ``poll``, ``max_iterations``, ``max_evaluations`` and
+        ``options["cache"]``.
     x0 : ndarray, shape (n, m), optional
         Starting points (default ``bounds.initial``); feasible. The mesh of each problem is
         centred on its start.
@@ -154,32 +163,51 @@ def expanding_search(
         return _result(mesh, origin, j, f, nfev, nit, status, lo_col, hi_col)
     level = np.zeros(n, dtype=np.int64)  # 0: the initial mesh; n_red: the finest
     memory = np.ones((m, n), dtype=np.int64)  # GenOpt cooPoi: the sign that last succeeded
-    poll = np.zeros(n, dtype=np.int64)  # 2 i (memory's sign of coordinate i) or 2 i + 1
+    # extra poll directions of each level (none for "coordinate"), in mesh steps; the
+    # expanded levels use those of the initial mesh
+    extra = poll_directions(settings.poll, m, n_red + 1)
+    extra = np.concatenate([np.repeat(extra[:1], EXPANSION, axis=0), extra])
+    n_poll = 2 * m + extra.shape[1]  # a complete poll: the 2 m coordinate trials, the extras
+    # the next trial: 2 i (memory's sign of coordinate i), 2 i + 1 (the other sign), or
+    # 2 m + e (extra direction e)
+    poll = np.zeros(n, dtype=np.int64)
+    last = np.full(n, -1, dtype=np.int64)  # the direction of the last success (-1: none)
     fails = np.zeros(n, dtype=np.int64)  # failed trials in a row
     streak = np.zeros(n, dtype=np.int64)  # successes in a row in one direction
     active = rows.copy()
     max_ev = settings.max_evaluations
-    max_trials = int(settings.max_iterations) * 2 * m
+    max_trials = int(settings.max_iterations) * n_poll
     trials = np.zeros(n, dtype=np.int64)
     while active.size:
         a = active
-        coord = poll[a] // 2
-        sign = memory[coord, a] * (1 - 2 * (poll[a] % 2))
+        pa, unit = poll[a], units[level[a] + EXPANSION]
+        on_axis = pa < 2 * m
+        coord = np.where(on_axis, pa // 2, 0)
+        sign = memory[coord, a] * (1 - 2 * (pa % 2))
+        # direction ids: 2 i (+e_i), 2 i + 1 (-e_i), 2 m + e (extra direction e)
+        direction = np.where(on_axis, 2 * coord + (sign < 0), pa)
         trial = j[:, a].copy()
-        trial[coord, np.arange(a.size)] += sign * units[level[a] + EXPANSION]
+        at = np.flatnonzero(on_axis)
+        trial[coord[at], at] += sign[at] * unit[at]
+        off = np.flatnonzero(~on_axis)
+        if off.size:
+            e = pa[off] - 2 * m
+            trial[:, off] += (extra[level[a[off]] + EXPANSION, e] * unit[off, None]).T
         ft = evaluate(trial, a)
         trials[a] += 1
         better = ft < f[a]
         win, lose = a[better], a[~better]
         if win.size:
-            wc, ws = coord[better], sign[better]
-            same = memory[wc, win] == ws
+            wd = direction[better]
             j[:, win] = trial[:, better]
             f[win] = ft[better]
-            # the same direction again: one more success in a row after a success
-            streak[win] = np.where(same & (fails[win] == 0), streak[win] + 1, 1)
-            memory[wc, win] = ws
-            poll[win] = 2 * wc
+            # one more success in a row in one direction, or the first
+            streak[win] = np.where((last[win] == wd) & (fails[win] == 0), streak[win] + 1, 1)
+            last[win] = wd
+            axis_win = on_axis[better]
+            wc = coord[better][axis_win]
+            memory[wc, win[axis_win]] = sign[better][axis_win]
+            poll[win] = np.where(axis_win, 2 * coord[better], pa[better])  # the same again
             fails[win] = 0
             grow = streak[win] >= EXPAND_AFTER
             grow &= level[win] > -EXPANSION
@@ -188,8 +216,8 @@ def expanding_search(
         if lose.size:
             streak[lose] = 0
             fails[lose] += 1
-            poll[lose] = (poll[lose] + 1) % (2 * m)
-            complete = lose[fails[lose] >= 2 * m]
+            poll[lose] = (poll[lose] + 1) % n_poll
+            complete = lose[fails[lose] >= n_poll]
             nit[complete] += 1
             fails[complete] = 0
             finest = complete[level[complete] >= n_red]
