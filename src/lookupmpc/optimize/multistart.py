@@ -110,7 +110,9 @@ def multistart_hooke_jeeves(
     bounds : ControlBounds
         Box, initial point and GenOpt ``Step`` of the controls.
     settings : OptimizerSettings
-        GenOpt settings plus ``n_starts`` and ``seed``.
+        GenOpt settings plus ``n_starts`` and ``seed``; with ``options["mesh_expansion"]``
+        each start runs :func:`~lookupmpc.optimize.expanding.expanding_search` (the search
+        of warm-started points) instead of Hooke-Jeeves.
     x0 : ndarray, shape (n, m), optional
         Each problem's first start (a warm start, :mod:`lookupmpc.warmstart`) instead of
         ``bounds.initial``; the random starts are unchanged.
