@@ -311,3 +311,21 @@ def test_mesh_expansion_through_minimize_with_several_starts() -> None:
     assert np.all(multi.fun <= single.fun) and np.all(multi.nfev > single.nfev)
     with pytest.raises(ValueError, match="mesh_expansion"):
         minimize(_separable, 1, _bounds(), dataclasses.replace(one, options={"mesh_expansion": 2}))
+
+
+@pytest.mark.parametrize(("executor", "chunk_size"), [(1, 8), (2, 5)])
+def test_warm_kinked3_with_the_stall_search_independent_of_chunks(executor, chunk_size):
+    """Three controls: the warm search, then the stall search; exact optimum known."""
+    import analytic
+
+    axes = {"a": np.linspace(0.2, 0.8, 5), "b": (-0.2, 0.0, 0.2), "c": (1.0, 2.5), "d": (0.5,)}
+    settings = OptimizerSettings(options={"cache": True, "warm_start": True})
+    problem = analytic.kinked_problem("kinked3", axes, settings)
+    assert ws.uses_warm_starts(problem)
+    reference = lookupmpc.solve(problem, executor=1).dataset
+    ds = lookupmpc.solve(problem, executor=executor, chunk_size=chunk_size).dataset
+    for var in ("x1", "x2", "x3", "f", "nfev", "status"):
+        np.testing.assert_array_equal(ds[var].values, reference[var].values)
+    best = analytic.kinked_optimum(problem)
+    f = ds["f"].values.ravel()
+    assert np.all(np.abs(f - best) <= 1e-3 * (1 + np.abs(best)))
