@@ -118,9 +118,11 @@ def test_one_week_closed_loop(table):
 
 def test_mpc3_replays_the_closed_loops_history():
     # two nights: MPC3's model runs from the closed loop's first day with the true weather and
-    # the charge MPC3 applied the night before, so at each 21:00 its states are the plant's
+    # the charge MPC3 applied the night before, so at each 21:00 its states are the plant's;
+    # before the weekend its objective is Monday's (a finite PPD: an occupied day)
+    assert [slab_study.occupied_day(d) for d in (193, 194, 195, 196)] == [True, False, False, True]
     ctrl = slab_study.Mpc3()
-    res = slab.closed_loop(ctrl, period=("07-15", "07-16"))
+    res = slab.closed_loop(ctrl, period=("07-12", "07-13"))  # Friday and Saturday
     d = res["decisions"]
     assert len(d) == len(ctrl.nights) == 2
     assert [h[1:] for h in ctrl.history] == list(zip(d["start"], d["length"], strict=True))

@@ -35,9 +35,11 @@ from . import slab
 __all__ = [
     "DISSERTATION",
     "HISTORY_DAYS",
+    "JANUARY_1",
     "Mpc3",
     "mpc2_problem",
     "mpc3_problem",
+    "occupied_day",
     "run_study",
     "state_miss",
 ]
@@ -49,9 +51,15 @@ DISSERTATION = {"basecase1": 11.71, "basecase2": 11.12, "lookup": 10.84, "mpc1":
 TABLE_ENV = "LOOKUPMPC_SLAB_TABLE"
 #: MPC3's history: days simulated before the decision's 21:00 (dissertation section 5.2.1).
 HISTORY_DAYS = 7
-#: Occupied hours of the East zone on weekdays (``BLDG SCH 1``): MPC3's objective window on
-#: every day, since its model keeps the true calendar, whose weekend days have no occupants. [h]
-OCCUPIED_HOURS = (6.0, 18.0)
+#: Weekday of 1 January in the IDF's calendar (its RunPeriod), which the co-simulation plant
+#: and MPC3's model keep; the East zone is occupied Monday to Friday (``BLDG SCH 1``).
+JANUARY_1 = "Tuesday"
+_WEEK = ("Sunday", "Monday", "Tuesday", "Wednesday", "Thursday", "Friday", "Saturday")
+
+
+def occupied_day(day: int) -> bool:
+    """True if day of year ``day`` is a weekday (occupied) in the IDF's calendar."""
+    return 1 <= (_WEEK.index(JANUARY_1) + int(day) - 1) % 7 <= 5
 
 
 def mpc2_problem(weather: str = slab.WEATHER) -> Any:
@@ -94,13 +102,13 @@ def mpc3_problem(
     before the decision (or of ``first_day``, the closed loop's first day, if that is later:
     before it the plant itself has only its warm-up) with the TMY3 file and the IDF's own
     calendar, as the co-simulation plant does, and replays the charges applied on the previous
-    nights; the candidate charge starts at the decision's 21:00 and the objective is the next
-    day's mean PPD over 06-18 h (dissertation section 5.2.1). On weekdays these are exactly
-    the occupied timesteps of MPC1 and MPC2's objective; MPC1 and MPC2 always see a weekday
-    (their calendar is fixed), while MPC3's model keeps the true calendar for its history, so
-    before an unoccupied day its objective is the PPD the zone would have had if occupied
-    (EnergyPlus reports it). The history is part of the model, so the problem is built anew
-    every night (:class:`Mpc3`).
+    nights; the candidate charge starts at the decision's 21:00 and the objective is the mean
+    occupied PPD of the next occupied day (dissertation section 5.2.1: the next day, as for
+    MPC1 and MPC2). MPC1 and MPC2 always see a weekday (their calendar is fixed); MPC3's model
+    keeps the true calendar for its history, so before a weekend its objective is Monday's
+    and the candidate charge is applied every night until then (tonight's is the decision;
+    the next nights decide again). The history is part of the model, so the problem is built
+    anew every night (:class:`Mpc3`).
 
     Parameters
     ----------
@@ -142,12 +150,13 @@ def mpc3_problem(
         a = 24.0 * (float(day) - first) + float(start)
         if length > 0 and a < t_d and a + length > -21.0:  # overlaps the simulated history
             acts += _window(a, float(length))
-    acts += _window(f"{t_d:g} + start", "length")
+    ahead = 1  # days from the decision to the objective day, the next occupied one
+    while not occupied_day(decision_day + ahead) and ahead < 7:
+        ahead += 1
+    for k in range(ahead):  # the candidate charge, every night until the objective day
+        acts += _window(f"{t_d + 24.0 * k:g} + start", "length")
     acts.append({"actuator": list(slab.AVAILABILITY), "value": 0.0})  # off outside the windows
-    outputs = slab.ppd_outputs(t_d + 3.0, 24.0)
-    for out in outputs.values():  # 06-18 h: the occupied steps of a weekday, every day
-        out.pop("where")
-        out["hours"] = list(OCCUPIED_HOURS)
+    outputs = slab.ppd_outputs(t_d + 3.0 + 24.0 * (ahead - 1), 24.0)
     for name, var in (
         ("temp_floor_decision", slab.EAST_FLOOR),
         ("temp_zone_decision", slab.EAST_AIR),
@@ -160,7 +169,7 @@ def mpc3_problem(
         "weather": weather,
         "start": "01-01 21:00",
         "start_day": f"day_of_year - {n}",
-        "horizon": t_d + 27.0,
+        "horizon": t_d + 27.0 + 24.0 * (ahead - 1),
         "isolate": False,
         "timeout": 600.0,
         "actuators": acts,
