@@ -30,7 +30,7 @@ import numpy as np
 
 import lookupmpc
 from lookupmpc.cases import chilled_water as cw
-from lookupmpc.cases import cogen, cogen_study
+from lookupmpc.cases import chilled_water_study, cogen, cogen_study
 from lookupmpc.models.table import TableModel
 from lookupmpc.runner import solve_chunk
 
@@ -101,6 +101,11 @@ def main() -> None:
     print(
         f"  point by point       {per_point * one['points']:8.1f} s   {nfev_point:7.1f}"
         f" evaluations/point  (extrapolated from {args.sample} points)"
+    )
+    cmp = chilled_water_study.compare_chillers(chillers)
+    print(
+        f"  1 chiller cheaper at {cmp['cheaper']} of its {cmp['feasible']} feasible points"
+        f" ({cmp['share_cheaper']:.0%})"
     )
     frame = cw.annual_disturbances()
     nights = cw.nightly_conditions(frame)

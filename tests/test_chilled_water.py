@@ -192,6 +192,10 @@ def test_one_chiller_table_is_infeasible_beyond_its_capacity(reduced_table, chil
     assert np.all(np.isnan(ds["objective"].values[short]))
     # where it is feasible the charge is delivered, in full
     np.testing.assert_array_less(ds["shortfall"].values[~short], SHORTFALL_TOLERANCE)
+    summary = chilled_water_study.compare_chillers(chiller_tables)
+    assert summary["feasible"] == int((~short).sum()) and summary["points"] == short.size
+    warmest = [v for v in summary["by_charge"].values() if np.isfinite(v)]
+    assert warmest == sorted(warmest)  # larger charges need a warmer tank (more per kg)
     # the discrete problem takes the number of chillers as a control (an array per point)
     discrete = cw.problem(grid=GRID, discrete=True)
     assert discrete.control_names == ("t_start", "temp_cws", "n_chillers")

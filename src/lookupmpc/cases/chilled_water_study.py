@@ -38,7 +38,7 @@ from . import chilled_water as cw
 from .chilled_water_model import NIGHT_HOURS, ChilledWaterParameters
 from .chilled_water_plant import TankPlant
 
-__all__ = ["DISSERTATION", "closed_loop", "run_study"]
+__all__ = ["DISSERTATION", "closed_loop", "compare_chillers", "run_study"]
 
 #: Section 7.7: energy saved by the approximated MPC against the base case.
 DISSERTATION = {"base": {"savings": 0.0}, "lookup": {"savings": 0.0642}}
@@ -119,6 +119,52 @@ def closed_loop(
             }
         )
     return pd.DataFrame(rows, index=frame.index)
+
+
+def compare_chillers(tables: DiscreteTables) -> dict[str, Any]:
+    """Where the 1-chiller table is feasible and where it beats 2 chillers (section 7.9.2).
+
+    Parameters
+    ----------
+    tables : DiscreteTables
+        Of :func:`lookupmpc.cases.chilled_water.solve_chillers`.
+
+    Returns
+    -------
+    dict
+        ``points``, ``feasible`` (1-chiller points that deliver their charge), ``cheaper``
+        (feasible points where one chiller's energy is less than two's) and ``share_cheaper``;
+        ``by_charge`` -> charge [MWh] -> the lowest warm-node temperature [°C] at which one
+        chiller delivers it at some night (NaN: never); ``by_wet_bulb`` -> minimum wet bulb
+        [°C] -> share of the feasible points where one chiller is cheaper and the least
+        ratio of their energies (1 chiller / 2 chillers).
+    """
+    one = tables.tables[1.0].dataset["objective"]
+    two = tables.tables[2.0].dataset["objective"]
+    feasible = one.notnull()  # infeasible points are NaN
+    cheaper = feasible & (one < two)
+    ratio = (one / two).where(feasible)
+    by_charge = {}
+    for q in one["q_charge"].values:
+        warm = feasible.sel(q_charge=q).any(dim=("temp_wb_min", "temp_wb_range"))
+        temps = warm["temp_warm_10pm"].values[warm.values]
+        by_charge[float(q)] = float(temps.min()) if temps.size else float("nan")
+    by_wet_bulb = {}
+    for wb in one["temp_wb_min"].values:
+        f = int(feasible.sel(temp_wb_min=wb).sum())
+        c = int(cheaper.sel(temp_wb_min=wb).sum())
+        by_wet_bulb[float(wb)] = {
+            "share_cheaper": c / f if f else float("nan"),
+            "least_ratio": float(ratio.sel(temp_wb_min=wb).min()),
+        }
+    return {
+        "points": int(one.size),
+        "feasible": int(feasible.sum()),
+        "cheaper": int(cheaper.sum()),
+        "share_cheaper": float(cheaper.sum() / max(int(feasible.sum()), 1)),
+        "by_charge": by_charge,
+        "by_wet_bulb": by_wet_bulb,
+    }
 
 
 def _undelivered(remaining: float) -> float:
