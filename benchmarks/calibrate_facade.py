@@ -229,7 +229,7 @@ def loss(fig: Mapping[str, float]) -> float:
 
     Each figure further than :data:`BAND` points from its target adds
     ``BAND_WEIGHT * (|error| - BAND)²``; the ordering (March >= December > June for lookup
-    and MPC savings) adds the squared violation in percentage points.
+    and MPC savings) adds ``BAND_WEIGHT`` times the squared violation in percentage points.
     """
     total = 0.0
     for name, (target, weight) in TARGETS.items():
@@ -237,8 +237,8 @@ def loss(fig: Mapping[str, float]) -> float:
             error = fig[name] - target
             total += weight * error**2 + BAND_WEIGHT * max(abs(error) - BAND, 0.0) ** 2
     for who in ("lookup", "mpc"):
-        total += max(fig[f"{who}_dec"] - fig[f"{who}_mar"], 0.0) ** 2
-        total += max(fig[f"{who}_jun"] - fig[f"{who}_dec"], 0.0) ** 2
+        total += BAND_WEIGHT * max(fig[f"{who}_dec"] - fig[f"{who}_mar"], 0.0) ** 2
+        total += BAND_WEIGHT * max(fig[f"{who}_jun"] - fig[f"{who}_dec"], 0.0) ** 2
     return float(total) if np.isfinite(total) else float("inf")
 
 
@@ -413,6 +413,7 @@ def sensitivity(setting: Setting, rel: float = 0.2) -> pd.DataFrame:
         "mpc_jun",
         "lookup_dec",
         "mpc_dec",
+        "captured_jun",
         "captured_six",
     ]
     rows = {}
@@ -434,6 +435,51 @@ def sensitivity(setting: Setting, rel: float = 0.2) -> pd.DataFrame:
             if (sky, wk) != (setting.sky_model, setting.weekdays_only):
                 f = figures(dataclasses.replace(setting, sky_model=sky, weekdays_only=wk), False)
                 rows[f"sky {sky}, weekdays_only {wk}"] = {k: f[k] for k in keys}
+    for day in (None, 0, 6):
+        if day != setting.start_weekday:
+            f = figures(dataclasses.replace(setting, start_weekday=day), grid_spacing=False)
+            rows[f"schedule starts on weekday {'calendar' if day is None else day}"] = {
+                k: f[k] for k in keys
+            }
+    return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def period_breakdown(setting: Setting) -> pd.DataFrame:
+    """End uses [kWh/m²] and mean controls of each controller in each MPC period.
+
+    Over the occupied hours of the setting; shows where the savings and the lookup table's
+    losses against online MPC come from (heating, cooling or lighting; shading or ventilation).
+    """
+    params = setting.model_parameters()
+    dist = disturbances(setting)
+    optimization = facade.problem(**params)
+    plant = facade.problem(**{**params, "penalty_weight": 0.0})
+    table = lookupmpc.solve(optimization, executor="inprocess")
+    controllers = {
+        "baseline": RuleController(facade.baseline_rule),
+        "lookup": LookupController(table),
+        "mpc": OnlineMPC(optimization),
+    }
+    rows = {}
+    for key, (start, end) in fs.PERIODS.items():
+        d = dist.loc[start:end]
+        index = pd.DatetimeIndex(d.index)
+        keep = (index.hour >= fs.OCCUPIED_HOURS[0]) & (index.hour < fs.OCCUPIED_HOURS[1])
+        if setting.weekdays_only:
+            keep &= index.day_of_week < 5
+        d = d[keep]
+        for name, ctrl in controllers.items():
+            ds = simulate(plant, ctrl, d, name=name, energy=END_USES)
+            row = {f"{k} [kWh/m²]": float(ds[v].sum()) / 1000 for k, v in END_USES.items()}
+            row["shading"] = float(ds["u_shading"].mean())
+            row["natvent"] = float(ds["u_natvent"].mean())
+            rows[(key, name)] = row
+        rows[(key, "(weather)")] = {
+            "temp_air [°C]": float(d["temp_air"].mean()),
+            "direct [W/m²]": float(d["direct_solar"].mean()),
+            "diffuse [W/m²]": float(d["diffuse_solar"].mean()),
+            "direct < 200 W/m² [share]": float((d["direct_solar"] < 200).mean()),
+        }
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
@@ -483,6 +529,7 @@ def main() -> None:
     parser.add_argument("--evaluate", action="store_true", help="figures of the defaults")
     parser.add_argument("--sensitivity", action="store_true", help="one-at-a-time table")
     parser.add_argument("--stats", action="store_true", help="optimum and clipping statistics")
+    parser.add_argument("--periods", action="store_true", help="end uses per MPC period")
     parser.add_argument("--only", default="", help="e.g. 'perez,weekdays' or 'isotropic,all'")
     parser.add_argument("--max-evaluations", type=int, default=400)
     parser.add_argument("--reductions", type=int, default=3)
@@ -539,6 +586,10 @@ def main() -> None:
         return
     if args.stats:
         print(json.dumps(table_statistics(), indent=1))
+        return
+    if args.periods:
+        pd.set_option("display.width", 200)
+        print(period_breakdown(setting).round(3).to_string())
         return
     if args.sensitivity:
         pd.set_option("display.width", 200)
