@@ -106,6 +106,10 @@ def test_warm_settings_start_finer_and_keep_one_reduction() -> None:
     assert two.initial_mesh_size_exponent == ws.WARM_LEVELS
     assert two.number_of_step_reduction == 6 - ws.WARM_LEVELS - ws.WARM_DROP
     assert two.poll == "coordinate" and two.stall_search == "none"
+    forced = ws.warm_settings(OptimizerSettings(stall_search="bundle"), 2)  # two controls
+    assert forced.stall_search == "bundle"
+    assert forced.initial_mesh_size_exponent == two.initial_mesh_size_exponent
+    assert forced.number_of_step_reduction == two.number_of_step_reduction
     genopt = ws.warm_settings(OptimizerSettings(poll="coordinate", number_of_step_reduction=2), 3)
     assert genopt.initial_mesh_size_exponent == 1 and genopt.number_of_step_reduction == 1
     assert genopt.poll == "coordinate" and genopt.stall_search == "none"

@@ -71,7 +71,7 @@ WARM_LEVELS = 3
 #: mesh is ``step / 4**5`` with the defaults, one level coarser than the cold search's).
 WARM_DROP = 1
 #: Mesh reductions a warm-started point keeps with the stall search
-#: (:mod:`lookupmpc.optimize.bundle`, from three controls on): it starts on the cold
+#: (:mod:`lookupmpc.optimize.bundle`) and three controls or more: it starts on the cold
 #: search's last-but-``WARM_STALL_KEEP`` mesh and leaves the precision to the stall search.
 WARM_STALL_KEEP = 1
 #: Poll of the warm-started points: GenOpt's coordinate directions (the stall search of the
@@ -293,13 +293,15 @@ def warm_settings(settings: OptimizerSettings, m: int) -> OptimizerSettings:
     :mod:`lookupmpc.optimize.expanding`), from a finer initial mesh: without the stall search
     (``"auto"`` resolved for ``m``) :data:`WARM_LEVELS` levels finer than a cold start and
     :data:`WARM_DROP` levels short of its finest mesh; with it (:mod:`lookupmpc.optimize.
-    bundle`), only the last :data:`WARM_STALL_KEEP` reductions of the cold search, the
-    stall search then refining. At least one reduction is kept. Measured with
-    ``benchmarks/bench_warmstart.py``.
+    bundle`) and three controls or more, only the last :data:`WARM_STALL_KEEP` reductions of
+    the cold search, the stall search then refining (with two controls, where ``"auto"``
+    leaves the stall search out because the pattern search suffices, a forced stall search
+    follows the mesh levels of the search without it). At least one reduction is kept.
+    Measured with ``benchmarks/bench_warmstart.py``.
     """
     stall = stall_search_of(settings, m)
     n_red = settings.number_of_step_reduction
-    if stall == "bundle":
+    if stall == "bundle" and m >= 3:
         keep = min(max(WARM_STALL_KEEP, 1), n_red)
         skip = n_red - keep
     else:

@@ -122,7 +122,7 @@ settings                                                         within      eva
 facade, default, cold                                            99.97 %     88.1
 facade, default + warm_start (16 cold points 56.8, others 23.2)  100.0 %     23.4
 facade, stall search forced, cold                                100.0 %     121.7
-facade, stall search forced, + warm_start                        100.0 %     98.9
+facade, stall search forced, + warm_start                        100.0 %     59.9
 kinked3, default, cold                                           100.0 %     387
 kinked3, default + warm_start (16 cold points 312, others 61)    100.0 %     66.3
 clipped3, default, cold                                          60.3 %      879
@@ -132,15 +132,16 @@ clipped3, default + warm_start                                   90.8 %      150
 (facade: within the tolerance of ``benchmarks/bench_solve.py`` of the 101 x 101 exhaustive
 optimum; kinked3, clipped3: within 1e-3 of the exact one.) The issue's target, at most 30
 evaluations per point on the facade at >= 99 % of points within tolerance, is met with the
-option (the former scheme, a stride-2 sub-grid with multilinear starts and Hooke-Jeeves,
-gave 42.8 at 99.2 % with the same benchmark at commit 1b4751f). Tried in development and not adopted: stopping the refinement where
-the poll's changes bound the remaining gain below the tolerance (on the facade's steep kinks
-that bound almost never falls below it, so nothing was saved). Warm starts stay
-opt-in because a warm-started point's result depends on its neighbours, so the table would no
-longer equal an online MPC at the grid nodes (``tests/test_simulate.py`` checks that for the
-default); and the phases run one after the other (13 on the facade), so with many workers
-the early small phases leave workers idle (the benchmark prints the critical path: 2.4 times
-fewer evaluations than cold with 64 workers, 3.8 times with one).
+option (the former scheme, a stride-2 sub-grid with multilinear starts and Hooke-Jeeves, gave
+42.8 at 99.2 % with the same benchmark at commit 1b4751f). Tried in development and not
+adopted: stopping the refinement where the poll's changes bound the remaining gain below the
+tolerance (on the facade's steep kinks that bound almost never falls below it, so nothing was
+saved). Warm starts stay opt-in because a warm-started point's result depends on its
+neighbours, so the table would no longer equal an online MPC at the grid nodes
+(``tests/test_simulate.py`` checks that for the default); and the phases run one after the
+other (13 on the facade), so with many workers the early small phases leave workers idle (the
+benchmark prints the critical path: 2.4 times fewer evaluations than cold with 64 workers, 3.8
+times with one).
 
 ``OptimizerSettings(poll="coordinate", mesh_size_divider=2)`` is GenOpt's algorithm exactly
 (the scalar reference :func:`~.hooke_jeeves.hooke_jeeves_scalar`, which the batched iterates
