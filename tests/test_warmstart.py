@@ -313,8 +313,11 @@ def test_mesh_expansion_through_minimize_with_several_starts() -> None:
     direct = expanding_search(_separable, 4, _bounds(), one)
     np.testing.assert_array_equal(single.x, direct.x)  # the option selects this search
     assert np.all(multi.fun <= single.fun) and np.all(multi.nfev > single.nfev)
-    with pytest.raises(ValueError, match="mesh_expansion"):
-        minimize(_separable, 1, _bounds(), dataclasses.replace(one, options={"mesh_expansion": 2}))
+    for bad in (2, "maybe"):  # checked with the settings, before any evaluation
+        with pytest.raises(ValueError, match=r"optimizer\.options\.mesh_expansion: expected true"):
+            minimize(
+                _separable, 1, _bounds(), dataclasses.replace(one, options={"mesh_expansion": bad})
+            )
 
 
 @pytest.mark.parametrize(("executor", "chunk_size"), [(1, 8), (2, 5)])

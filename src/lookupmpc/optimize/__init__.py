@@ -282,13 +282,15 @@ class Method:
                 f" {settings.max_evaluations!r}"
             )
         _check_options(settings, self.options, name)
-        if "warm_start" in settings.options:
+        for key in ("warm_start", "mesh_expansion"):
+            if key not in settings.options:
+                continue
             try:
-                option_bool(settings, "warm_start", False)
+                option_bool(settings, key, False)
             except ValueError as exc:
                 raise ValueError(
-                    f"optimizer.options.warm_start: expected true or false, got"
-                    f" {settings.options['warm_start']!r}"
+                    f"optimizer.options.{key}: expected true or false, got"
+                    f" {settings.options[key]!r}"
                 ) from exc
         if name == "scipy":
             scipy_name = settings.options.get("scipy_method", "Nelder-Mead")
