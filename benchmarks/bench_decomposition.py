@@ -17,7 +17,10 @@ extension of the chilled-water case, the 1-chiller sub-table (solved beside the 
 :func:`lookupmpc.cases.chilled_water.solve_chillers`) and the nightly main problem over both
 tables (the choice of 1 or 2 chillers at each candidate charge).
 
-Run: ``.venv/bin/python benchmarks/bench_decomposition.py [--sample 40]``.
+Run: ``.venv/bin/python benchmarks/bench_decomposition.py [--sample 40]``; with
+``--windows`` it only compares, over 10-day periods of the year, the closed loop of the
+2-chiller lookup controller with that of the choice of 1 or 2 chillers (energy, charge,
+nights with one chiller, lowest thermocline height, undelivered charge).
 """
 
 from __future__ import annotations
@@ -69,11 +72,39 @@ def bench(name: str, problem: lookupmpc.Problem, sample: int, paper: str) -> loo
     return table
 
 
+def windows(start_days: tuple[int, ...] = (0, 60, 120, 150, 180, 210, 240, 300, 330)) -> None:
+    """10-day closed loops from a 30 % tank: 2 chillers against the choice of 1 or 2."""
+    problem = cw.problem()
+    two = lookupmpc.solve(problem, executor=1, chunk_size=problem.n_points, progress=False)
+    tables = cw.solve_chillers(two)
+    print("start day | energy 2 / 1-or-2 [kWh] | charged 2 / 1-or-2 [kWh] | nights 1 chiller |")
+    print("  kWh per kWh charged 2 / 1-or-2 | lowest h 2 / 1-or-2 | undelivered 1-or-2 [kWh]")
+    for day in start_days:
+        r = chilled_water_study.run_study(
+            two, tables, days=10, start_day=day, initial_state={"h": 0.3, "temp_warm": 12.0}
+        )
+        a, b = r["controllers"]["lookup"], r["controllers"]["lookup_chillers"]
+        per = [x["energy"] / x["charged"] if x["charged"] > 0 else float("nan") for x in (a, b)]
+        print(
+            f"{day:9d} | {a['energy']:8.0f} {b['energy']:8.0f} | {a['charged']:8.0f}"
+            f" {b['charged']:8.0f} | {b['nights_one_chiller']:2d} | {per[0]:.4f} {per[1]:.4f}"
+            f" | {a['h_min_reached']:.3f} {b['h_min_reached']:.3f} | {b['undelivered']:.0f}",
+            flush=True,
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sample", type=int, default=40, help="points of the per-point loop")
+    parser.add_argument(
+        "--windows", action="store_true", help="only the 10-day chiller comparisons"
+    )
     args = parser.parse_args()
     print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
+    if args.windows:
+        windows()
+        print(f"load average at the end: {os.getloadavg()[0]:.1f}")
+        return
     table = bench("cogeneration (Table 9)", cogen.problem(), args.sample, "about 210 h sequential")
     demands = cogen_study.annual_demands()
     main_problem = cogen.main_problem(TableModel(table=table))

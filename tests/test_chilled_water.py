@@ -287,7 +287,10 @@ def test_study_two_weeks(reduced_table, chiller_tables) -> None:
     assert result["main"]["lookup"]["plans"] == 10
     assert ctrl["lookup"]["nights_one_chiller"] == 0
     # the choice of 1 or 2 chillers (7.9.2): not worse than 2 fixed over these July nights,
-    # one chiller on some, and every planned charge delivered by 8 am (none beyond capacity)
+    # one chiller on some, and every planned charge delivered by 8 am (none beyond capacity).
+    # Not true of every period: on cool nights the two tables differ by under 1 %, less than
+    # the sub-problem's approximations (wet-bulb profile, mean night returns), and some
+    # spring and autumn 10-day periods cost more with the choice (docs/results-chilled-water.md)
     choice = ctrl["lookup_chillers"]
     assert choice["energy"] <= ctrl["lookup"]["energy"]
     assert choice["nights_one_chiller"] > 0
