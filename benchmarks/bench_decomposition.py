@@ -91,6 +91,32 @@ def windows(start_days: tuple[int, ...] = (0, 60, 120, 150, 180, 210, 240, 300, 
             f" | {a['h_min_reached']:.3f} {b['h_min_reached']:.3f} | {b['undelivered']:.0f}",
             flush=True,
         )
+    # plans against the plant, night by night, over the period of day 300
+    frame = cw.annual_disturbances()
+    nights = cw.nightly_conditions(frame)
+    period = frame.iloc[24 * 300 : 24 * 310]
+    print("nights of the period from day 300 whose plant energy is 5 % off the plan's:")
+    for name, sub in (("2 chillers", two), ("1 or 2 chillers", tables)):
+        ctrl = cw.decomposed_controller(TableModel(table=sub), 3, 0.1, name=name)
+        out = chilled_water_study.closed_loop(
+            ctrl, period, nights, cw.PLAN_HOUR, 3, {"h": 0.3, "temp_warm": 12.0}
+        )
+        actual = out["energy"].groupby(out["night"].to_numpy()).sum()
+        for i, (_, plan) in enumerate(ctrl.plans[:-1]):  # the last night is cut by the period
+            d = plan.details
+            used, planned = float(actual.get(i, 0.0)), float(d["energy"][0])
+            if planned > 0 and abs(used / planned - 1) > 0.05:
+                night = nights.loc[frame.index[24 * 300 + 22 + 24 * i]]
+                hours = out[(out["night"] == i) & (out["charge"] > 0)].index
+                print(
+                    f"  {name}: night {i} ({frame.index[24 * 300 + 22 + 24 * i]:%b %d}),"
+                    f" {d['n_chillers'][0]:.0f} chiller(s), {d['q_charge'][0]:.2f} MWh from"
+                    f" {d['t_start'][0]:.2f} h after 10 pm: planned {planned:.0f} kWh, used"
+                    f" {used:.0f} kWh; wet bulb while charging"
+                    f" {period.loc[hours, 'temp_wetbulb'].round(1).tolist()} °C, the night's"
+                    f" minimum {night['temp_wb_min']:.1f} °C and range"
+                    f" {night['temp_wb_range']:.1f} K"
+                )
 
 
 def main() -> None:
