@@ -70,16 +70,21 @@ def test_signs_of_the_controls():
 
 
 def test_penalty_only_with_excess_daylight_and_ventilation():
-    bright = dict(temp_air=18.0, direct_solar=0.0, diffuse_solar=400.0, internal_gains=10.0)
-    daylight = P.beta_diffuse * 400.0
+    # Diffuse light at twice the setpoint (any calibrated Table 1).
+    diffuse = 2.0 * P.light_setpoint / P.beta_diffuse
+    bright = dict(temp_air=18.0, direct_solar=0.0, diffuse_solar=diffuse, internal_gains=10.0)
+    daylight = P.beta_diffuse * diffuse
+    assert daylight > P.light_setpoint
     out = facade_model(**bright, u_shading=0.0, u_natvent=0.5)
-    assert float(out["penalty"]) == pytest.approx(P.penalty_weight * (daylight - 500.0) * 0.5)
+    assert float(out["penalty"]) == pytest.approx(
+        P.penalty_weight * (daylight - P.light_setpoint) * 0.5
+    )
     assert (
         float(facade_model(**bright, u_shading=0.0, u_natvent=0.5, penalty_weight=0.0)["penalty"])
         == 0
     )
     dim = facade_model(**bright, u_shading=0.8, u_natvent=1.0)
-    assert float(dim["penalty"]) == 0.0  # 320 lx < 500 lx setpoint
+    assert float(dim["penalty"]) == 0.0  # 0.2 x twice the setpoint is below it
 
 
 def test_the_case_problem_is_table_2():

@@ -48,23 +48,23 @@ DISSERTATION = {
 
 #: Our figures when the calibration was adopted (same units as DISSERTATION).
 PINNED = {
-    "baseline_year": 50.25,
-    "lookup_year": 42.67,
-    "lookup_mar": 57.33,
-    "mpc_mar": 66.18,
-    "lookup_jun": 17.29,
-    "mpc_jun": 35.36,
-    "lookup_dec": 63.12,
-    "mpc_dec": 68.90,
-    "lookup_six": 51.33,
-    "mpc_six": 60.70,
-    "captured_mar": 86.63,
-    "captured_jun": 48.89,
-    "captured_dec": 91.61,
-    "captured_six": 84.55,
-    "captured_400": 73.27,
-    "captured_200": 83.99,
-    "captured_100": 93.57,
+    "baseline_year": 54.89,
+    "lookup_year": 43.06,
+    "lookup_mar": 59.04,
+    "mpc_mar": 67.60,
+    "lookup_jun": 13.78,
+    "mpc_jun": 32.36,
+    "lookup_dec": 60.66,
+    "mpc_dec": 68.22,
+    "lookup_six": 49.87,
+    "mpc_six": 60.15,
+    "captured_mar": 87.33,
+    "captured_jun": 42.57,
+    "captured_dec": 88.91,
+    "captured_six": 82.92,
+    "captured_400": 79.57,
+    "captured_200": 82.58,
+    "captured_100": 91.16,
 }
 
 #: Pinned tolerance: 0.2 percentage points, 0.1 kWh/m² for the baseline energy.
@@ -107,7 +107,7 @@ def test_headline_figure_is_pinned(all_figures, name):
 #: Figures the calibration has not brought within 5 points yet (docs/results-facade.md,
 #: "Side by side"). Strict: a change that fixes one makes its test fail, so that this set and
 #: the docs are updated with it.
-NOT_YET_WITHIN_FIVE = {"lookup_mar", "mpc_mar", "mpc_jun", "captured_400"}
+NOT_YET_WITHIN_FIVE = {"lookup_mar", "mpc_jun"}
 
 
 @pytest.mark.parametrize("name", sorted(set(DISSERTATION) - NOT_YET_WITHIN_FIVE))

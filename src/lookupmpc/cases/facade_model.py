@@ -48,7 +48,8 @@ class FacadeParameters:
     ceiling_height : float
         Floor-to-ceiling height. [m]
     window_area : float
-        South window area: 74 % of the 4 m x 3 m facade (calibrated, 20-80 %). [m²]
+        South window area: 80 % of the 4 m x 3 m facade (calibrated, 20-80 %; at the upper
+        bound). [m²]
     wall_area : float
         Opaque south wall area (the rest of the facade); the other surfaces are
         adiabatic. [m²]
@@ -61,27 +62,27 @@ class FacadeParameters:
         Solar heat gain coefficient of the glazing (calibrated, 0.25-0.85). [-]
     infil_min, infil_max : float
         Air changes at ``u_natvent = 0`` (infiltration of a leaky older facade; calibrated,
-        0.2-1.5) and at ``u_natvent = 1`` (single-sided ventilation through the operable
-        window; calibrated, 2-10). [1/h]
+        0.2-1.5, at the upper bound) and at ``u_natvent = 1`` (single-sided ventilation
+        through the operable window; calibrated, 2-10, at the lower bound). [1/h]
     rho_air, cp_air : float
         Air density [kg/m³] and specific heat [J/(kg K)].
     temp_zone : float
         Zone temperature setpoint. [°C]
     beta_direct, beta_diffuse : float
         Daylight illuminance at the reference point per unit direct / diffuse irradiance on
-        the window (eq. 11; calibrated, 0.5-8 and 1-10; the fit puts beam at the upper bound
-        of its range). [lx/(W/m²)]
+        the window (eq. 11; calibrated, 0.5-10 and 1-10; the fit puts beam at the upper and
+        diffuse at the lower bound of its range). [lx/(W/m²)]
     light_setpoint : float
-        Illuminance setpoint of the dimmable lights (calibrated, 300-750; stayed at 500). [lx]
+        Illuminance setpoint of the dimmable lights (calibrated, 300-750). [lx]
     lighting_power_density : float
         Lighting electric power at full output; all of it becomes heat in the zone
         (``Q_lightGainMax`` of eq. 13; calibrated, 5-16). [W/m² floor]
     heating_efficiency : float
         Heating system efficiency ``mu_heating``, an older gas furnace (calibrated,
-        0.70-0.95). [-]
+        0.70-0.95; at the lower bound). [-]
     cooling_cop : float
         Cooling system coefficient of performance ``mu_cooling``, fans included (calibrated,
-        2-4). [-]
+        2-4; at the upper bound). [-]
     penalty_weight : float
         ``M`` of eq. 18: large during optimization and in the online MPC model, 0 in the
         "real" plant of annual simulations (section 4.1.2). [W/(m² lx)]
@@ -89,22 +90,23 @@ class FacadeParameters:
 
     floor_area: float = 20.0
     ceiling_height: float = 3.0
-    window_area: float = 8.88
-    wall_area: float = 3.12
-    u_wall: float = 1.68
-    u_window: float = 4.68
-    shgc: float = 0.48
-    infil_min: float = 1.26
-    infil_max: float = 2.4
+    # Calibrated: .venv/bin/python benchmarks/calibrate_facade.py (docs/results-facade.md).
+    window_area: float = 9.6
+    wall_area: float = 2.4
+    u_wall: float = 1.085
+    u_window: float = 3.98
+    shgc: float = 0.574
+    infil_min: float = 1.5
+    infil_max: float = 2.0
     rho_air: float = 1.2
     cp_air: float = 1005.0
     temp_zone: float = 22.0
-    beta_direct: float = 8.0
-    beta_diffuse: float = 2.2
-    light_setpoint: float = 500.0
-    lighting_power_density: float = 12.2
+    beta_direct: float = 9.99
+    beta_diffuse: float = 1.02
+    light_setpoint: float = 456.0
+    lighting_power_density: float = 12.13
     heating_efficiency: float = 0.7
-    cooling_cop: float = 3.7
+    cooling_cop: float = 4.0
     penalty_weight: float = 1.0
 
     def to_dict(self) -> dict[str, float]:
@@ -155,8 +157,8 @@ def facade_model(
     Examples
     --------
     >>> out = facade_model(5.0, 0.0, 0.0, 10.0, 0.0, 0.0)
-    >>> round(float(out["lighting_power"]), 3)  # dark: lights at full power
-    10.0
+    >>> bool(out["lighting_power"] == FacadeParameters().lighting_power_density)  # dark
+    True
     """
     p = FacadeParameters(**parameters)
     t_amb = np.asarray(temp_air, dtype=float)

@@ -49,22 +49,24 @@ WEEKDAYS_ONLY = False
 #: Sky-diffuse model of the window irradiance (pvlib ``"isotropic"`` or ``"perez"``) and the
 #: factor applied to both components (the calibration's choices, docs/results-facade.md).
 SKY_MODEL = "isotropic"
-SOLAR_SCALE = 1.0
+SOLAR_SCALE = 0.95
 
 # Weekly schedule of people + plug gains [W/m² floor] by hour of day (Figure 16's values are
 # lost): an office occupied on weekdays with a lunch dip, lightly used on Saturday mornings,
-# and 2 W/m² of standby plug load otherwise; its weekday peak (14.4 W/m²) is calibrated to the
-# dissertation's figures (benchmarks/calibrate_facade.py, docs/results-facade.md).
-_WEEKDAY = [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 5.7, 11.9, 14.4, 14.4, 14.4, 9.4, 14.4, 14.4, 14.4,
-            11.9, 8.2, 4.5, 3.2, 2.0, 2.0, 2.0, 2.0]  # fmt: skip
-_SATURDAY = [2.0] * 8 + [5.7, 5.7, 5.7, 5.7, 4.5, 4.5] + [2.0] * 10
+# and 2 W/m² of standby plug load otherwise; its weekday peak (6.0 W/m², the lower bound of
+# the search) is calibrated to the dissertation's figures by
+# `.venv/bin/python benchmarks/calibrate_facade.py` (docs/results-facade.md).
+_WEEKDAY = [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 3.19, 5.19, 6.0, 6.0, 6.0, 4.39, 6.0, 6.0, 6.0,
+            5.19, 4.0, 2.81, 2.39, 2.0, 2.0, 2.0, 2.0]  # fmt: skip
+_SATURDAY = [2.0] * 8 + [3.19, 3.19, 3.19, 3.19, 2.81, 2.81] + [2.0] * 10
 _SUNDAY = [2] * 24
 
 
 #: Day of the week on which the gains schedule's year begins (0 = Monday), or ``None`` for the
 #: calendar of the weather's index (2021: Friday). A TMY year has no weekdays of its own; a
-#: TRNSYS weekly schedule starts at the simulation's first hour (the calibration's choice).
-SCHEDULE_START_WEEKDAY: int | None = None
+#: TRNSYS weekly schedule starts at the simulation's first hour. 6: the year starts on a
+#: Sunday, the first day of a US week (the calibration's choice, docs/results-facade.md).
+SCHEDULE_START_WEEKDAY: int | None = 6
 
 
 def internal_gains_schedule(
