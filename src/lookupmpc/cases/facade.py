@@ -101,8 +101,9 @@ def problem(
     solar_max : float
         Upper end of both solar axes. [W/m²]
     optimizer : OptimizerSettings, optional
-        Default: lookupmpc's robust default GPS Hooke-Jeeves (rotating poll, 8 step
-        reductions from the controls' step 0.1; see :mod:`lookupmpc.optimize`). The
+        Default: lookupmpc's robust default GPS Hooke-Jeeves (:class:`OptimizerSettings`
+        defaults: rotating poll, mesh divider 4, 6 step reductions from the controls' step
+        0.1, then the stall search; see :mod:`lookupmpc.optimize`). The
         dissertation used GenOpt's plain algorithm with 5 step reductions (section 4.1.3):
         ``OptimizerSettings(poll="coordinate", mesh_size_divider=2,
         number_of_step_reduction=5)``.
