@@ -63,10 +63,12 @@ __all__ = [
 
 #: Coarse mesh levels a warm-started point skips without the stall search: it starts at
 #: ``initial_mesh_size_exponent + WARM_LEVELS * mesh_size_exponent_increment`` (with the
-#: default divider 4: ``step / 64``), and the mesh expansion of
-#: :mod:`lookupmpc.optimize.expanding` may take it back up to ``step / 4`` where the start is
-#: far from the optimum.
-WARM_LEVELS = 3
+#: default divider 4: ``step / 4``), and the mesh expansion of
+#: :mod:`lookupmpc.optimize.expanding` may take it up to ``4 step`` where the start is far
+#: from the optimum. One level keeps the facade's share within tolerance next to the cold
+#: search's (97.5 % against 97.7 %; two levels 96.9 %, three 95.0 %, at 23.2-24.6
+#: evaluations per point, ``benchmarks/bench_warmstart.py``).
+WARM_LEVELS = 1
 #: Finest mesh levels a warm-started point leaves out without the stall search (its last
 #: mesh is ``step / 4**5`` with the defaults, one level coarser than the cold search's).
 WARM_DROP = 1

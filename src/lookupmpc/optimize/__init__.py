@@ -120,9 +120,9 @@ Distinct evaluations per point (all points, the cold ones included), cache on
 settings                                                         within      evals/pt
 ===============================================================  ==========  ========
 facade, default, cold                                            97.74 %     96.0
-facade, default + warm_start (16 cold points 59.3, others 23.4)  94.97 %     23.6
+facade, default + warm_start (16 cold points 59.3, others 24.4)  97.53 %     24.6
 facade, stall search forced, cold                                100.0 %     130.8
-facade, stall search forced, + warm_start                        100.0 %     59.5
+facade, stall search forced, + warm_start                        100.0 %     60.5
 kinked3, default, cold                                           100.0 %     387
 kinked3, default + warm_start (16 cold points 312, others 61)    100.0 %     66.3
 clipped3, default, cold                                          60.3 %      879
@@ -132,22 +132,23 @@ clipped3, default + warm_start                                   90.8 %      150
 (facade, calibrated defaults of commit 98be850: within the tolerance of
 ``benchmarks/bench_solve.py`` of the 101 x 101 exhaustive optimum; kinked3, clipped3: within
 1e-3 of the exact one.) The issue's target, at most 30 evaluations per point on the facade at
->= 99 % of points within tolerance, is met for the evaluations (23.6) but not for the accuracy:
+>= 99 % of points within tolerance, is met for the evaluations (24.6) but not for the accuracy:
 the calibrated facade has thin off-axis kink valleys (natural ventilation up to its bound as
 the shading eases a little) that neither the coordinate, diagonal nor rotated polls follow from
-a start on the wrong side, at 5 % of the points warm and at 2.3 % cold; the stall search does
-(59.5 warm against 130.8 cold, both at 100 %). Before that calibration the same code gave 23.4
-at 100 % (88.1 cold at 99.97 %; benchmark at commit 8acf6ff); the former scheme, a stride-2
-sub-grid with multilinear starts and Hooke-Jeeves, gave 42.8 at 99.2 % (benchmark at commit
-1b4751f). Tried in development and not adopted: stopping the refinement where the poll's
-changes bound the remaining gain below the tolerance (on the facade's steep kinks that bound
-almost never falls below it); a finer last mesh, diagonal or rotating polls, Hooke-Jeeves
-pattern moves in the warm search (none follows the valleys above). Warm starts stay opt-in
-because a warm-started point's result depends on its neighbours, so the table would no longer
-equal an online MPC at the grid nodes (``tests/test_simulate.py`` checks that for the default);
-and the phases run one after the other (13 on the facade), so with many workers the early small
-phases leave workers idle (the benchmark prints the critical path: 2.7 times fewer evaluations
-than cold with 64 workers, 4.1 times with one).
+a start on the wrong side, at 2.5 % of the points warm and 2.3 % cold (a warm start three mesh
+levels finer instead of one: 5 %); the stall search does (60.5 warm against 130.8 cold, both at
+100 %). Before that calibration, with the warm start three levels finer, 23.4 at 100 % (88.1
+cold at 99.97 %; benchmark at commit 8acf6ff); the former scheme, a stride-2 sub-grid with
+multilinear starts and Hooke-Jeeves, gave 42.8 at 99.2 % (benchmark at commit 1b4751f). Tried
+in development and not adopted: stopping the refinement where the poll's changes bound the
+remaining gain below the tolerance (on the facade's steep kinks that bound almost never falls
+below it); a finer last mesh, diagonal or rotating polls, Hooke-Jeeves pattern moves in the
+warm search (none follows the valleys above). Warm starts stay opt-in because a warm-started
+point's result depends on its neighbours, so the table would no longer equal an online MPC at
+the grid nodes (``tests/test_simulate.py`` checks that for the default); and the phases run one
+after the other (13 on the facade), so with many workers the early small phases leave workers
+idle (the benchmark prints the critical path: 2.6 times fewer evaluations than cold with 64
+workers, 3.9 times with one).
 
 ``OptimizerSettings(poll="coordinate", mesh_size_divider=2)`` is GenOpt's algorithm exactly
 (the scalar reference :func:`~.hooke_jeeves.hooke_jeeves_scalar`, which the batched iterates
