@@ -16,7 +16,7 @@ the script exits with status 1 if a case misses the target.
 Usage::
 
     .venv/bin/python benchmarks/bench_plotting.py
-    .venv/bin/python benchmarks/bench_plotting.py --repeat 1 --save /tmp   # also write PNGs
+    .venv/bin/python benchmarks/bench_plotting.py --repeat 1 --save plots  # also write PNGs
 """
 
 from __future__ import annotations
@@ -73,6 +73,7 @@ def render(make: Callable[[], Any], save: Path | None, name: str) -> float:
     fig.savefig(buf, format="png", dpi=100)
     seconds = time.perf_counter() - t0
     if save is not None:
+        save.mkdir(parents=True, exist_ok=True)
         (save / f"bench_{name}.png").write_bytes(buf.getvalue())
     return seconds
 
