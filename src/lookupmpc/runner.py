@@ -105,8 +105,6 @@ MAX_CHUNK = 8192
 #: Below this cost per point of a vectorized Python model [s], the automatic executor stays
 #: in-process whatever the grid size.
 VECTORIZED_POOL_SECONDS = 1e-3
-#: Below this cost of one evaluation [s], the optimizer's cache costs more than it saves.
-CHEAP_EVALUATION_SECONDS = 2e-5
 
 
 #: What one chunk task sends back (per-point arrays in the chunk's order).
@@ -283,16 +281,18 @@ def _chunk_size_for(per_eval: float, problem: Problem) -> int:
     return int(min(MAX_CHUNK, max(1, CHUNK_SECONDS // per_point)))
 
 
-def _with_auto_cache(problem: Problem, per_eval: float) -> Problem:
-    """Turn the optimizer's evaluation cache off for models cheaper than a cache lookup.
+def _with_auto_cache(problem: Problem) -> Problem:
+    """Turn the optimizer's evaluation cache off for batched NumPy models.
 
-    The cache saves evaluations of slow simulators; for a vectorized NumPy model evaluating a
-    point again costs less than looking it up. Either way the iterates are the same; only
-    ``nfev`` (which then counts repeated points) and the wall time differ. An explicit
-    ``options["cache"]`` in the spec wins.
+    The cache saves evaluations of slow simulators; for a vectorized NumPy model (or a table
+    model) evaluating a point again in the same batch call costs about what a lookup does.
+    Either way the iterates are the same; only ``nfev`` (which then counts repeated points)
+    and the wall time differ. The choice depends on the model's kind only, never on a timing,
+    so the same problem gives the same table (``nfev`` included) on any machine and under any
+    load. An explicit ``options["cache"]`` in the spec wins.
     """
     options = problem.optimizer.options
-    if "cache" in options or per_eval >= CHEAP_EVALUATION_SECONDS:
+    if "cache" in options or not _batched_model(problem):
         return problem
     settings = dataclasses.replace(problem.optimizer, options={**options, "cache": False})
     return problem.replace(optimizer=settings)
@@ -397,7 +397,7 @@ def solve(
         auto_chunk = MAX_CHUNK
         if todo.size:
             workers_auto, per_eval = choose_workers(problem)
-            solving = _with_auto_cache(problem, per_eval)
+            solving = _with_auto_cache(problem)
             auto_chunk = _chunk_size_for(per_eval, solving)
         if todo.size:
             ex = ensure_executor(
