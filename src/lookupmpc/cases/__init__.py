@@ -36,7 +36,7 @@ STUDIES: dict[str, tuple[str, str]] = {
     ),
     "chilled-water": (
         "lookupmpc.cases.chilled_water_study:run_study",
-        "Chilled-water storage: base case against the decomposed lookup controller (ch. 7)",
+        "Chilled-water storage: base case, decomposed lookup, 2 chillers or 1-2 (ch. 7)",
     ),
     "office": (
         "lookupmpc.cases.office:study",
@@ -44,7 +44,7 @@ STUDIES: dict[str, tuple[str, str]] = {
     ),
     "slab-summer": (
         "lookupmpc.cases.slab_study:run_study",
-        "EnergyPlus radiant slab (ch. 5): basecases, lookup, MPC1/MPC2 mean occupied PPD",
+        "EnergyPlus radiant slab (ch. 5): basecases, lookup, MPC1-3 mean occupied PPD",
     ),
 }
 
