@@ -41,10 +41,12 @@ from lookupmpc.cases import slab, slab_study
 ALL = ("basecase1", "basecase2", "lookup", "mpc1", "mpc2", "mpc3", "full_charge", "no_charge")
 
 
-def solve(store: Path) -> Any:
+def solve(store: Path, retry_failed: bool = False) -> Any:
     print(f"1. Full Table 5 grid into {store} (load {os.getloadavg()[0]:.1f})", flush=True)
     t, c = time.perf_counter(), time.process_time()
-    table = slab.solve_table(slab.problem(), executor=2, store=str(store), progress=False)
+    table = slab.solve_table(
+        slab.problem(), executor=2, store=str(store), progress=False, retry_failed=retry_failed
+    )
     wall = time.perf_counter() - t
     ds = table.dataset
     nfev = ds["nfev"].values[..., 0, 0]  # the distinct points (first day-2 values)
@@ -63,6 +65,7 @@ def solve(store: Path) -> Any:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--store", type=Path, help="result store of the full table (solved here)")
+    ap.add_argument("--retry-failed", action="store_true", help="solve failed points again")
     ap.add_argument("--table", type=Path, help="a solved table (the .nc a --store run writes)")
     ap.add_argument("--period", nargs=2, default=("07-12", "07-18"), metavar=("FIRST", "LAST"))
     ap.add_argument("--controllers", nargs="*", default=list(ALL), choices=ALL,
@@ -71,7 +74,7 @@ def main() -> None:
     ap.add_argument("--with", dest="earlier", type=Path, nargs="*", default=[],
                     help="rows of earlier runs of the same period to merge")  # fmt: skip
     args = ap.parse_args()
-    table = solve(args.store) if args.store is not None else None
+    table = solve(args.store, args.retry_failed) if args.store is not None else None
     if args.table is not None:
         from lookupmpc.table import open_table
 
