@@ -28,6 +28,14 @@ def quadratic_forecast(a: Any, b: Any, later: Any, x: Any, y: Any) -> dict[str, 
     return out
 
 
+def crash_at(a: Any, b: Any, x: Any, y: Any, driver: int = 0, crash_a: float = 3.0) -> Any:
+    """:func:`quadratic`, but a worker process (any process but ``driver``) evaluating a point
+    with ``a == crash_a`` exits at once, as a simulator's segfault would (no handler runs)."""
+    if os.getpid() != driver and bool(np.any(np.asarray(a) == crash_a)):
+        os._exit(13)
+    return quadratic(a, b, x, y)
+
+
 def quadratic_scalar(a: float, b: float, x: float, y: float) -> dict[str, float]:
     """Scalar version of :func:`quadratic`; raises at a = 3 (a failing simulation)."""
     if a == 3:

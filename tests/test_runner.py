@@ -239,3 +239,30 @@ def test_cli_solve_says_how_many_points_were_optimized(tmp_path, capsys):
     assert main(["solve", str(spec), "--out", str(tmp_path / "t.nc"), "--workers", "1"]) == 0
     printed = capsys.readouterr().out
     assert "36 points (12 optimized, copied along the conditions declared" in printed
+
+
+def test_a_point_that_kills_its_worker_fails_alone_and_the_solve_goes_on(quad_problem, tmp_path):
+    """A crash (os._exit in the worker) breaks the process pool: the pool is replaced, the
+    chunks in flight are re-run point by point, and only the crashing points are failed."""
+    import os
+
+    model = PythonModel(
+        "analytic:crash_at", parameters={"driver": os.getpid()}, outputs={"f": "1", "g": "1"}
+    )
+    problem = quad_problem.replace(model=model)
+    path = tmp_path / "crash.sqlite"
+    table = lookupmpc.solve(problem, executor=2, chunk_size=4, store=path)
+    ds = table.dataset
+    crashed = ds["a"].values == 3
+    status = ds["status"].values
+    assert (status[crashed] == 1).all() and (status[~crashed] == 0).all()
+    errors = ds["error"].values[crashed]
+    expected = "the worker process died 2 times while it solved this point alone"
+    assert all(expected in str(e) for e in errors), errors
+    x_star, y_star = _expected(problem)
+    ok = ~crashed
+    np.testing.assert_allclose(ds["x"].values[ok], x_star[ok], atol=0.5 / 2**8)
+    np.testing.assert_allclose(ds["y"].values[ok], y_star[ok], atol=0.5 / 2**8)
+    with ResultStore(path, read_only=True) as db:
+        info = db.status()
+    assert info["points"] == 50 and info["failed"] == 5

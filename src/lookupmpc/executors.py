@@ -53,6 +53,21 @@ class OwnedExecutor:
     workers: int
     kind: str
     installed: bool = False
+    #: Makes a fresh pool like this one (pools made here), to replace a broken one.
+    remake: Callable[[], Any] | None = None
+
+    def restart(self) -> bool:
+        """Replace a broken process pool made here by a fresh one (its initializer runs again).
+
+        A worker process that dies (a simulator's segfault, ``os._exit``, the OOM killer)
+        breaks a ``ProcessPoolExecutor`` for good. Returns False if the pool is not this
+        module's (a caller's executor is left to the caller).
+        """
+        if self.remake is None:
+            return False
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        self.executor = self.remake()
+        return True
 
     def shutdown(self) -> None:
         if not self.owned:
@@ -152,10 +167,13 @@ def _local(
         import multiprocessing
 
         context = multiprocessing.get_context(start_method)
-    pool = ProcessPoolExecutor(
-        max_workers=n, mp_context=context, initializer=initializer, initargs=initargs
-    )
-    return OwnedExecutor(pool, True, n, "process", installed=initializer is not None)
+
+    def make() -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(
+            max_workers=n, mp_context=context, initializer=initializer, initargs=initargs
+        )
+
+    return OwnedExecutor(make(), True, n, "process", installed=initializer is not None, remake=make)
 
 
 def install_on_dask(client: Any, problem: Any, key: str) -> None:

@@ -20,6 +20,8 @@ import time
 import traceback
 from collections import deque
 from collections.abc import Sequence
+from concurrent.futures import CancelledError
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +104,8 @@ EVALS_PER_POINT = 100
 CHUNK_SECONDS = 10.0
 #: Largest automatic chunk [points].
 MAX_CHUNK = 8192
+#: Worker deaths while a point runs alone after which it is marked failed (process pools).
+MAX_WORKER_DEATHS = 2
 #: Below this cost per point of a vectorized Python model [s], the automatic executor stays
 #: in-process whatever the grid size.
 VECTORIZED_POOL_SECONDS = 1e-3
@@ -525,19 +529,63 @@ def _run(
     # that crashes its worker then takes no innocent chunk down with it.
     window = {"inprocess": 1, "dask": ex.workers}.get(ex.kind, 2 * ex.workers)
     pending = deque(todo[start : start + chunk_size] for start in range(0, n, chunk_size))
-    inflight: dict[Any, NDArray[np.intp]] = {}
+    # A worker process that dies breaks a process pool and every chunk in flight with it. The
+    # pool is replaced, the chunks in flight become single points in quarantine, and those
+    # run alone, one at a time: a point whose worker dies while it runs alone is the cause,
+    # and after MAX_WORKER_DEATHS such deaths it is marked failed; the others are solved.
+    quarantine: deque[NDArray[np.intp]] = deque()
+    deaths: dict[int, int] = {}
+    generation = 0
+    inflight: dict[Any, tuple[NDArray[np.intp], int, bool]] = {}
     show = _show_progress(progress)
     bar = _Progress(n, problem.name) if show else None
     done = 0
+
+    def record_failed(idx: NDArray[np.intp], text: str) -> None:
+        acc.add_failed(idx, text)
+        if db is not None:
+            db.write(_failed_results(problem, [keys[i] for i in idx], text, 0.0))
+
     try:
-        while pending or inflight:
-            while pending and len(inflight) < window:
+        while pending or inflight or quarantine:
+            if quarantine and not inflight:
+                idx = quarantine.popleft()
+                inflight[ex.executor.submit(solve_task, key, values[idx], carry)] = (
+                    idx, generation, True
+                )  # fmt: skip
+            while pending and not quarantine and len(inflight) < window:
                 idx = pending.popleft()
-                inflight[ex.executor.submit(solve_task, key, values[idx], carry)] = idx
+                inflight[ex.executor.submit(solve_task, key, values[idx], carry)] = (
+                    idx, generation, False
+                )  # fmt: skip
             for fut in _wait_first(inflight, ex.kind):
-                idx = inflight.pop(fut)
+                idx, gen, alone = inflight.pop(fut)
                 try:
                     outcome = fut.result()
+                except (BrokenProcessPool, CancelledError) as exc:  # cancelled: by a restart
+                    if gen == generation:
+                        if not ex.restart():  # a caller's pool stays broken: stop cleanly
+                            record_failed(idx, f"chunk failed: worker process died ({exc})")
+                            raise RuntimeError(
+                                "executor: a worker process of the given process pool died"
+                                f" and the pool is broken ({exc}); the points finished so far"
+                                " are in the store: solve again to resume (a pool made by"
+                                " lookupmpc is replaced and the solve goes on)"
+                            ) from exc
+                        generation += 1
+                    if not alone:
+                        quarantine.extend(idx[i : i + 1] for i in range(len(idx)))
+                        continue
+                    i = int(idx[0])
+                    deaths[i] = deaths.get(i, 0) + 1
+                    if deaths[i] < MAX_WORKER_DEATHS:
+                        quarantine.append(idx)
+                        continue
+                    record_failed(
+                        idx,
+                        f"the worker process died {deaths[i]} times while it solved this point"
+                        " alone (a crash of the model: a segfault, os._exit, out of memory)",
+                    )
                 except Exception as exc:  # the chunk as a whole failed: record, go on
                     if type(exc).__name__ == "KilledWorker" and len(idx) > 1:
                         # Workers died running it: one point may crash its process. Solve
@@ -545,9 +593,7 @@ def _run(
                         pending.extend(idx[i : i + 1] for i in range(len(idx)))
                         continue
                     text = "chunk failed: " + "".join(traceback.format_exception_only(exc)).strip()
-                    acc.add_failed(idx, text)
-                    if db is not None:
-                        db.write(_failed_results(problem, [keys[i] for i in idx], text, 0.0))
+                    record_failed(idx, text)
                 else:
                     acc.add_outcome(idx, outcome)
                     if db is not None:
