@@ -121,3 +121,15 @@ def test_grid_spacing_study_json(capsys):
         assert {"spacing", "points", "solve_seconds", "savings", "captured"} <= set(r)
         assert 0 < r["captured"] <= 1 and 0 < r["savings"] < 1
     assert [r["points"] for r in rows] == [16 * 3 * 3 * 5, 16 * 4 * 4 * 5, 16 * 7 * 7 * 5]
+
+
+def test_study_options_a_study_does_not_take_are_errors(capsys):
+    from lookupmpc.cli import main
+
+    assert main(["study", "cogen", "--controllers", "lookup"]) == 2
+    err = capsys.readouterr().err
+    assert "--controllers: the study 'cogen' does not take it; it takes" in err
+    assert main(["study", "slab-summer", "--controllers", "lookup,mpc9"]) == 2
+    assert "controllers: unknown ['mpc9']; expected some of" in capsys.readouterr().err
+    assert main(["study", "slab-summer", "--controllers", " , "]) == 2
+    assert "--controllers: expected names separated by commas" in capsys.readouterr().err

@@ -579,11 +579,19 @@ def study(
         str | None,
         typer.Option("--weather", help="Bundled weather name or EPW file (default: the study's)."),
     ] = None,
+    controllers: Annotated[
+        str | None,
+        typer.Option(
+            "--controllers",
+            help="Comma-separated controllers to run, for studies that take them (slab-summer).",
+        ),
+    ] = None,
     list_: Annotated[bool, typer.Option("--list", help="List the studies.")] = False,
 ) -> None:
     """Run a named study of the dissertation's case studies and print its results.
 
-    Example: `lookupmpc study facade-annual --json`
+    Example: `lookupmpc study facade-annual --json`, `lookupmpc study slab-summer
+    --controllers basecase1,lookup`
     """
     from .cases import STUDIES, run_named_study
 
@@ -591,7 +599,14 @@ def study(
         for key, (_ref, text) in STUDIES.items():
             typer.echo(f"{key:22s} {text}")
         return
-    data = run_named_study(name, weather=weather)
+    chosen = None
+    if controllers is not None:
+        chosen = tuple(c.strip() for c in controllers.split(",") if c.strip())
+        if not chosen:
+            raise LookupMPCError(
+                f"--controllers: expected names separated by commas, got {controllers!r}"
+            )
+    data = run_named_study(name, weather=weather, controllers=chosen)
     if hasattr(data, "to_dict") and not isinstance(data, dict):
         data = data.to_dict()
     if as_json:

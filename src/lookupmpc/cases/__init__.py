@@ -49,8 +49,16 @@ STUDIES: dict[str, tuple[str, str]] = {
 }
 
 
+#: Options every study may ignore (the CLI passes them to all).
+_COMMON_OPTIONS = {"weather"}
+
+
 def run_named_study(name: str, **options: Any) -> Any:
-    """Run the study ``name`` of :data:`STUDIES`; ``options`` it does not take are dropped."""
+    """Run the study ``name`` of :data:`STUDIES` with the ``options`` that are not None.
+
+    A common option (``weather``) a study does not take is dropped; any other one is an
+    error naming the options the study takes.
+    """
     import inspect
 
     from ..models.python import resolve_reference
@@ -59,7 +67,13 @@ def run_named_study(name: str, **options: Any) -> Any:
         raise SpecError(f"NAME: unknown study {name!r}; expected one of {sorted(STUDIES)}")
     func = resolve_reference(STUDIES[name][0], f"study {name!r}")
     accepted = inspect.signature(func).parameters
-    return func(**{k: v for k, v in options.items() if k in accepted and v is not None})
+    given = {k: v for k, v in options.items() if v is not None}
+    unknown = sorted(k for k in given if k not in accepted and k not in _COMMON_OPTIONS)
+    if unknown:
+        raise SpecError(
+            f"--{unknown[0]}: the study {name!r} does not take it; it takes {sorted(accepted)}"
+        )
+    return func(**{k: v for k, v in given.items() if k in accepted})
 
 
 #: Case name -> (problem factory, one-line description).

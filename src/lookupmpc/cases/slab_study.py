@@ -310,7 +310,6 @@ def run_study(
 
     weather = weather or slab.WEATHER
     mpc_period = mpc_period or period
-    tab = _table(table) if "lookup" in controllers else None
     makers: dict[str, Any] = {
         "basecase1": lambda: slab.Basecase1(),
         "basecase2": lambda: slab.Basecase2(),
@@ -321,6 +320,10 @@ def run_study(
         "mpc2": lambda: _Mpc2(OnlineMPC(mpc2_problem(weather), name="mpc2")),
         "mpc3": lambda: Mpc3(weather),
     }
+    unknown = [c for c in controllers if c not in makers]
+    if unknown:
+        raise SpecError(f"controllers: unknown {unknown}; expected some of {sorted(makers)}")
+    tab: Any = _table(table) if "lookup" in controllers else None
     rows: dict[str, dict[str, Any]] = {}
     for name in controllers:
         ctrl = makers[name]()
