@@ -329,7 +329,9 @@ def test_rc_tank_as_a_command_line_program_gives_the_python_model_optimum():
     from lookupmpc.cases import rc_tank
 
     grid = (Condition("temp_out", (5.0,), "degC"), Condition("temp_tank_init", (50.0,), "degC"))
-    settings = OptimizerSettings(number_of_step_reduction=2)
+    # the cache on for both: nfev counts distinct points (the runner turns it off for batched
+    # Python models unless the spec says)
+    settings = OptimizerSettings(number_of_step_reduction=2, options={"cache": True})
     reference = lookupmpc.solve(
         rc_tank.problem("python", conditions=grid, optimizer=settings), executor=1
     ).dataset

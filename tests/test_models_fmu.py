@@ -154,7 +154,9 @@ def _small(engine: str, **changes) -> Problem:
             Condition("temp_out", (-5.0, 10.0), "degC"),
             Condition("temp_tank_init", (35.0, 65.0), "degC"),
         ),
-        optimizer=OptimizerSettings(number_of_step_reduction=2),
+        # the cache on for every engine: nfev counts distinct points for each (the runner
+        # turns it off for batched Python models unless the spec says)
+        optimizer=OptimizerSettings(number_of_step_reduction=2, options={"cache": True}),
     )
     fields.update(changes)
     return rc_tank.problem(engine, **fields)
