@@ -404,7 +404,8 @@ def _points(store: Path) -> int:
 
 
 def test_ctrl_c_exits_130_and_the_store_keeps_the_finished_points(tmp_path):
-    spec = write_spec(tmp_path, "slow", vectorized=False, a_values="0, 1, 2, 3, 4, 5")
+    # 24 points of about 0.2 s each: the run is far from its end when the signal arrives
+    spec = write_spec(tmp_path, "slow", vectorized=False, a_values=", ".join(map(str, range(12))))
     out, store = tmp_path / "slow.nc", tmp_path / "slow.sqlite"
     cmd = [str(LOOKUPMPC), "solve", str(spec), "--out", str(out), "--store", str(store)]
     cmd += ["--workers", "1", "--chunk-size", "1", "--no-progress"]
@@ -417,13 +418,13 @@ def test_ctrl_c_exits_130_and_the_store_keeps_the_finished_points(tmp_path):
         time.sleep(0.05)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
-    _stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (stdout, stderr)
     assert "Traceback" not in stderr
     done = _points(store)
-    assert 2 <= done < 12
-    assert f"interrupted after {done} of 12 points; the store '{store}' keeps them" in stderr
+    assert 2 <= done < 24
+    assert f"interrupted after {done} of 24 points; the store '{store}' keeps them" in stderr
     assert not out.exists()
     rerun = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
     assert rerun.returncode == 0, rerun.stderr
-    assert f"12 points, 12 ok, 0 failed, {done} from the store" in rerun.stdout
+    assert f"24 points, 24 ok, 0 failed, {done} from the store" in rerun.stdout
