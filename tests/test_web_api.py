@@ -731,3 +731,11 @@ def test_finite_everywhere_on_the_grid(client: TestClient) -> None:
             assert value is None
         else:
             assert math.isclose(value, float(u_of(*point)), abs_tol=1e-12)
+
+
+def test_negative_zero_is_answered_as_zero():
+    from lookupmpc.web.core import _floats, clean
+
+    assert str(clean({"x": -0.0})["x"]) == "0.0"
+    assert str(_floats(np.float64(-0.0))) == "0.0"
+    assert [str(v) for v in _floats(np.array([-0.0, 1.0]))] == ["0.0", "1.0"]

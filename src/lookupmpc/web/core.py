@@ -94,7 +94,7 @@ def clean(value: Any) -> Any:
     if isinstance(value, np.integer):
         return int(value)
     if isinstance(value, float | np.floating):
-        f = float(value)
+        f = float(value) + 0.0  # + 0.0: no "-0.0" in the answer
         return f if math.isfinite(f) else None
     if isinstance(value, str | int) or value is None:
         return value
@@ -103,7 +103,7 @@ def clean(value: Any) -> Any:
 
 def _floats(arr: Any) -> Any:
     """A value or array of floats as JSON data: ``None`` where not finite."""
-    a = np.asarray(arr, dtype=float)
+    a = np.asarray(arr, dtype=float) + 0.0  # + 0.0: no "-0.0" in the answer
     if a.ndim == 0:
         f = float(a)
         return f if math.isfinite(f) else None
