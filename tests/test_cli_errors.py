@@ -411,7 +411,15 @@ def test_ctrl_c_exits_130_and_the_store_keeps_the_finished_points(tmp_path):
     cmd += ["--workers", "1", "--chunk-size", "1", "--no-progress"]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        # as from a terminal: a run started in the background of a shell (nohup, `&`) inherits
+        # SIGINT ignored, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 60
     while _points(store) < 2 and time.monotonic() < deadline and proc.poll() is None:
