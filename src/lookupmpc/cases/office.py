@@ -88,12 +88,23 @@ def daily_conditions(name: str = WEATHER) -> pd.DataFrame:
         Indexed by day of year 1-365: ``temp_max`` and ``temp_range`` of the day's dry bulb
         [°C, K] and ``day_of_year``.
     """
-    t = _tmy(name)["temp_air"].to_numpy().reshape(365, 24)
-    doy = np.arange(1, 366)
+    days = _daily(_tmy(name)["temp_air"].to_numpy(dtype=float))
+    days.index = pd.Index(days["day_of_year"].astype(int).to_numpy(), name="day_of_year")
+    return days
+
+
+def _daily(temp_hourly: np.ndarray, index: pd.DatetimeIndex | None = None) -> pd.DataFrame:
+    """``day_of_year``, ``temp_max`` and ``temp_range`` of each whole day of hourly dry bulbs."""
+    n = len(temp_hourly) // 24
+    t = temp_hourly[: n * 24].reshape(n, 24)
     return pd.DataFrame(
-        {"day_of_year": doy, "temp_max": t.max(1), "temp_range": t.max(1) - t.min(1)},
-        index=pd.Index(doy, name="day_of_year"),
-    )
+        {
+            "day_of_year": np.arange(1.0, n + 1) if index is None else index.day_of_year,
+            "temp_max": t.max(1),
+            "temp_range": t.max(1) - t.min(1),
+        },
+        index=index,
+    ).astype({"day_of_year": float})
 
 
 def office_weather(day_of_year: float, temp_max: float, temp_range: float) -> pd.DataFrame:
@@ -305,17 +316,8 @@ def disturbances(weather: Any) -> pd.DataFrame:
         The hourly weather (:func:`lookupmpc.weather.read_epw`).
     """
     data = weather.data
-    n = len(data) // 24
-    t = data["temp_air"].to_numpy(dtype=float)[: n * 24].reshape(n, 24)
-    index = pd.DatetimeIndex(data.index[: n * 24 : 24])
-    return pd.DataFrame(
-        {
-            "day_of_year": index.day_of_year.to_numpy(dtype=float),
-            "temp_max": t.max(1),
-            "temp_range": t.max(1) - t.min(1),
-        },
-        index=index,
-    )
+    days = len(data) // 24
+    return _daily(data["temp_air"].to_numpy(dtype=float), pd.DatetimeIndex(data.index[::24][:days]))
 
 
 def plant(

@@ -1860,19 +1860,23 @@ class EnergyPlusPlant:
         last = kind == "done" and value == 0
         if kind != "step" and not last:
             raise ModelError(self._failure(kind, value))
-        n = len(run.rows)
-        rows = run.rows[self._mark : n]
-        table = _table(rows, run.series)
-        out = reduce_outputs(
-            self.model.output_specs, table, self._origin, self.step_hours, dict(controls)
-        )
-        out.update(self._read_states(n))
-        self._mark = n
-        self._origin += self.step_hours
-        self.time = self._origin
+        out = self._finish_step(run, controls)
         if last:
             self._thread.join()
             self._thread = None
+        return out
+
+    def _finish_step(self, run: _Run, controls: Mapping[str, float]) -> dict[str, float]:
+        """The outputs of the step that just ended (reduced over its rows) and the states."""
+        end = len(run.rows)
+        table = _table(run.rows[self._mark : end], run.series)
+        out = reduce_outputs(
+            self.model.output_specs, table, self._origin, self.step_hours, dict(controls)
+        )
+        out.update(self._read_states(end))
+        self._mark = end
+        self._origin += self.step_hours
+        self.time = self._origin
         return out
 
     def run(
@@ -1913,13 +1917,7 @@ class EnergyPlusPlant:
         ctrl_time = 0.0
 
         def finish_step(run: _Run) -> dict[str, float]:
-            # the outputs of the step that just ended, as step() returns them
-            end = len(run.rows)
-            table = _table(run.rows[self._mark : end], run.series)
-            origin = len(records) * self.step_hours
-            out = reduce_outputs(self.model.output_specs, table, origin, self.step_hours, pending)
-            out.update(self._read_states(end))
-            self._mark = end
+            out = self._finish_step(run, pending)
             records.append({**pending, **out})
             return out
 
@@ -1950,7 +1948,7 @@ class EnergyPlusPlant:
             run.deadline = time.perf_counter() + self.timeout
 
         run, args = self._prepare_run(inline)
-        self._mark = 0
+        self._mark, self._origin, self.time = 0, 0.0, 0.0
         run.deadline = time.perf_counter() + self.timeout
         try:
             rc = run.run(args, run.series)
