@@ -102,10 +102,10 @@ def test_warm_settings_start_finer_and_keep_one_reduction() -> None:
     assert s.number_of_step_reduction == ws.WARM_STALL_KEEP
     assert s.poll == ws.WARM_POLL and s.stall_search == "bundle"
     assert s.options["mesh_expansion"] is True
-    two = ws.warm_settings(OptimizerSettings(), 2)  # "auto": no stall search for 2 controls
+    two = ws.warm_settings(OptimizerSettings(), 2)  # "auto": the kink search for 2 controls
     assert two.initial_mesh_size_exponent == ws.WARM_LEVELS
     assert two.number_of_step_reduction == 6 - ws.WARM_LEVELS - ws.WARM_DROP
-    assert two.poll == "coordinate" and two.stall_search == "none"
+    assert two.poll == "coordinate" and two.stall_search == "kink"
     forced = ws.warm_settings(OptimizerSettings(stall_search="bundle"), 2)  # two controls
     assert forced.stall_search == "bundle"
     assert forced.initial_mesh_size_exponent == two.initial_mesh_size_exponent
@@ -128,7 +128,8 @@ def test_warm_solve_finds_the_argmin_with_fewer_evaluations(quad_problem) -> Non
     )
     ds_cold = lookupmpc.solve(cold, executor=1).dataset
     ds = lookupmpc.solve(hot, executor=1).dataset
-    # two controls: no stall search; warm points stop at mesh step / 4**7, finer than this
+    # two controls: the kink search finds no kink at this smooth minimum; warm points stop at
+    # mesh step / 4**7, finer than this
     np.testing.assert_allclose(ds["x"].values, a / 10, atol=0.5 / 4**6)
     np.testing.assert_allclose(ds["y"].values, b / 20, atol=0.5 / 4**6)
     others = ~ws.coarse_mask(hot.shape, ws.strides(hot.shape)[0]).reshape(hot.shape)
@@ -281,17 +282,18 @@ def test_facade_warm_starts_cut_evaluations_and_keep_the_accuracy(facade_runs) -
     # issue 13: at most 30 distinct evaluations per point (the coarse cold points included)
     assert nfev_hot.mean() <= 30.0 < nfev_cold.mean()
     # within the benchmark's tolerance of the exhaustive optimum (101 x 101 controls; every
-    # 7th grid point): the calibrated facade has thin off-axis kink valleys (natural
-    # ventilation up to its bound as shading eases) that the pattern searches miss at a few
-    # per cent of the points, the cold default too (97.7 % in benchmarks/bench_solve.py)
+    # 7th grid point): issue 13 asks >= 99 %. The calibrated facade has thin off-axis kink
+    # valleys (natural ventilation up to its bound as shading eases) that the pattern
+    # searches alone miss at 2.5 % of the points; the default's kink search
+    # (lookupmpc.optimize.kink) follows them, cold and warm
     share = {
         name: within(ds[base.objective].values.ravel()[sample], best, mean).mean()
         for name, ds in (("cold", cold), ("warm", hot), ("warm+stall", hot_stall))
     }
-    assert share["cold"] >= 0.96 and share["warm"] >= share["cold"] - 0.05
-    # the stall search follows those valleys: >= 99 %, still fewer evaluations than cold
+    assert share["cold"] >= 0.99 and share["warm"] >= 0.99
+    # the cutting-plane stall search reaches them too, at more evaluations than the kink search
     assert share["warm+stall"] >= 0.99
-    assert hot_stall["nfev"].values.mean() < nfev_cold.mean()
+    assert nfev_hot.mean() < hot_stall["nfev"].values.mean() < nfev_cold.mean()
     # the coarse sub-grid is the cold search's
     coarse = ws.coarse_mask(base.shape, ws.strides(base.shape)[0])
     np.testing.assert_array_equal(nfev_hot[coarse], nfev_cold[coarse])

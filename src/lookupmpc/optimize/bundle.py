@@ -42,7 +42,7 @@ from lookupmpc.optimize.base import BatchObjective, ControlBounds
 __all__ = ["STALL_SEARCHES", "bundle_search", "min_norm_point"]
 
 #: Values of :attr:`OptimizerSettings.stall_search`.
-STALL_SEARCHES = ("auto", "bundle", "none")
+STALL_SEARCHES = ("auto", "bundle", "kink", "none")
 
 #: Radius of the model's trial points, relative to each control's range.
 RADIUS = 1e-4

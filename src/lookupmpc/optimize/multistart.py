@@ -31,6 +31,7 @@ from lookupmpc.optimize.base import (
 from lookupmpc.optimize.bundle import STALL_SEARCHES, bundle_search
 from lookupmpc.optimize.expanding import expanding_search
 from lookupmpc.optimize.hooke_jeeves import hooke_jeeves_batch
+from lookupmpc.optimize.kink import kink_search
 
 __all__ = ["best_of_starts", "multistart_hooke_jeeves", "stall_search_of", "start_points"]
 
@@ -141,8 +142,12 @@ def multistart_hooke_jeeves(
 
         result = search(expanded, n * n_starts, bounds, settings, x0=x0)
         result = best_of_starts(result, n, n_starts)
-    if stall_search_of(settings, len(bounds.lower)) == "bundle":
-        x, f, nfev = bundle_search(fun, bounds, result.x, result.fun)
+    stall = stall_search_of(settings, len(bounds.lower))
+    if stall != "none":
+        if stall == "bundle":
+            x, f, nfev = bundle_search(fun, bounds, result.x, result.fun)
+        else:
+            x, f, nfev = kink_search(fun, bounds, settings, expanding_search, result.x, result.fun)
         result = BatchResult(
             x=x,
             fun=f,
@@ -176,5 +181,7 @@ def stall_search_of(settings: OptimizerSettings, m: int = 3) -> str:
             f"optimizer.stall_search: expected one of {list(STALL_SEARCHES)}, got {value!r}"
         )
     if value == "auto":
-        return "none" if settings.poll == "coordinate" or m < 3 else "bundle"
+        if settings.poll == "coordinate" or m < 2:
+            return "none"
+        return "kink" if m == 2 else "bundle"
     return value
