@@ -9,8 +9,9 @@ evaluations a slow simulator would see: distinct points per grid point):
   point from its solved neighbours' optima, with :func:`lookupmpc.warmstart.warm_settings`
   (a coordinate search with mesh expansion, :mod:`lookupmpc.optimize.expanding`).
 
-The facade (two controls) is also shown with the stall search forced on
-(``stall_search = "bundle"``; the default ``"auto"`` uses it from three controls on).
+The facade (two controls) is also shown with the cutting-plane stall search forced on
+(``stall_search = "bundle"``; the default ``"auto"`` uses it from three controls on, and the
+kink-line search of :mod:`lookupmpc.optimize.kink` for two).
 
 Figures: evaluations per point (all points; the coarsest sub-grid, solved cold; the
 others), share within the benchmark tolerance of

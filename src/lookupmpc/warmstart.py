@@ -61,23 +61,26 @@ __all__ = [
     "with_starts",
 ]
 
-#: Coarse mesh levels a warm-started point skips without the stall search: it starts at
-#: ``initial_mesh_size_exponent + WARM_LEVELS * mesh_size_exponent_increment`` (with the
-#: default divider 4: ``step / 4``), and the mesh expansion of
-#: :mod:`lookupmpc.optimize.expanding` may take it up to ``4 step`` where the start is far
-#: from the optimum. One level keeps the facade's share within tolerance next to the cold
-#: search's (97.5 % against 97.7 %; two levels 96.9 %, three 95.0 %, at 23.2-24.6
-#: evaluations per point, ``benchmarks/bench_warmstart.py``).
-WARM_LEVELS = 1
-#: Finest mesh levels a warm-started point leaves out without the stall search (its last
-#: mesh is ``step / 4**5`` with the defaults, one level coarser than the cold search's).
+#: Coarse mesh levels a warm-started point skips unless the cutting-plane stall search
+#: follows: it starts at ``initial_mesh_size_exponent + WARM_LEVELS *
+#: mesh_size_exponent_increment`` (with the default divider 4: ``step / 16``), and the mesh
+#: expansion of :mod:`lookupmpc.optimize.expanding` may take it up to ``step`` where the start
+#: is far from the optimum. On the facade with the kink search (``benchmarks/bench_warmstart.py``
+#: and a sweep of these two constants): 1 level 26.3 evaluations per point at 99.93 % of
+#: points within tolerance, 2 levels 24.7 at 99.93 %, 3 levels 25.1 at 99.93 %; without the
+#: finest-level drop (``WARM_DROP = 0``) 30.6 / 29.1 / 29.4 at 100 / 100 / 99.90 %.
+WARM_LEVELS = 2
+#: Finest mesh levels a warm-started point leaves out unless the cutting-plane stall search
+#: follows (its last mesh is ``step / 4**5`` with the defaults, one level coarser than the
+#: cold search's; two levels: 20.4 evaluations per point at 99.44 %).
 WARM_DROP = 1
 #: Mesh reductions a warm-started point keeps with the stall search
 #: (:mod:`lookupmpc.optimize.bundle`) and three controls or more: it starts on the cold
 #: search's last-but-``WARM_STALL_KEEP`` mesh and leaves the precision to the stall search.
 WARM_STALL_KEEP = 1
 #: Poll of the warm-started points: GenOpt's coordinate directions (the stall search of the
-#: problem's settings, :mod:`lookupmpc.optimize.bundle`, still follows where it is on).
+#: problem's settings, :mod:`lookupmpc.optimize.kink` or :mod:`lookupmpc.optimize.bundle`,
+#: still follows where it is on).
 WARM_POLL = "coordinate"
 #: Stride of the finest sub-grid that is not the grid itself; the coarser ones double it
 #: (:func:`strides`).
@@ -292,13 +295,14 @@ def warm_settings(settings: OptimizerSettings, m: int) -> OptimizerSettings:
 
     The search is GenOpt's mesh with :data:`WARM_POLL` directions and mesh expansion after
     repeated successes (``options["mesh_expansion"]``,
-    :mod:`lookupmpc.optimize.expanding`), from a finer initial mesh: without the stall search
-    (``"auto"`` resolved for ``m``) :data:`WARM_LEVELS` levels finer than a cold start and
-    :data:`WARM_DROP` levels short of its finest mesh; with it (:mod:`lookupmpc.optimize.
-    bundle`) and three controls or more, only the last :data:`WARM_STALL_KEEP` reductions of
-    the cold search, the stall search then refining (with two controls, where ``"auto"``
-    leaves the stall search out because the pattern search suffices, a forced stall search
-    follows the mesh levels of the search without it). At least one reduction is kept.
+    :mod:`lookupmpc.optimize.expanding`), from a finer initial mesh: :data:`WARM_LEVELS`
+    levels finer than a cold start and :data:`WARM_DROP` levels short of its finest mesh,
+    then the stall search of the problem's settings (``"auto"`` resolved for ``m``: the kink
+    search for two controls, which starts from the point and mesh the pattern search ends
+    on); with the cutting-plane stall search (:mod:`lookupmpc.optimize.bundle`) and three
+    controls or more, only the last :data:`WARM_STALL_KEEP` reductions of the cold search,
+    the stall search then refining (with two controls a forced cutting-plane search follows
+    the mesh levels of the others). At least one reduction is kept.
     Measured with ``benchmarks/bench_warmstart.py``.
     """
     stall = stall_search_of(settings, m)

@@ -57,23 +57,39 @@ plain GenOpt, ``step = 0.25`` (dissertation-like)               85.2 %      --  
 
 (Rows 2-5 from a start at 0.5; the evaluation counts are with the cache off, as the runner
 runs cheap vectorized models; with the cache on the default needs 88-93 per point. Measured
-before the facade model's last calibration; ``benchmarks/bench_solve.py`` has today's.)
+before the facade model's last calibration and before the kink search below;
+``benchmarks/bench_solve.py`` has today's.)
 
-Beyond the facade: where two or more kinks that are not aligned with the control axes cross,
-the directions of descent form a thin cone around the kinks' intersection (about 1 % of all
-directions on ``tests/analytic.py`` ``kinked3``, 0.01-0.1 % on ``kinked4``), which no
-coordinate, diagonal or rotated poll direction meets: the GPS search stops there. The default
-therefore adds, from three controls on,
+After the GPS search, the default runs a *stall search* (``stall_search = "auto"``), which
+departs from GenOpt (its trial points are off the GPS mesh; ``poll="coordinate"`` turns it
+off, so GenOpt's settings stay GenOpt's algorithm):
 
-* ``stall_search = "auto"`` (:mod:`.bundle`): after the GPS search, a cutting-plane model of
-  the objective around the point (the gradients of the pieces that meet there, by forward
-  differences) gives the direction of least model increase (the least-norm point of their
-  convex hull and of the active bounds' normal cone, as in gradient sampling); a trial along
-  it either decreases the cost (then a line search) or adds one more piece to the model,
-  until a descent is found or none is left. The trial points are off the GPS mesh: this
-  departs from GenOpt (``poll="coordinate"`` turns it off, so GenOpt's settings stay
-  GenOpt's algorithm). With two controls a stall point lies on one kink, whose descent
-  directions are a wide wedge that the rotating poll finds, and ``"auto"`` leaves it out.
+* with **two controls**, the kink-line search (:mod:`.kink`): where the coordinate poll has
+  failed at every control strictly inside its bounds, the poll's slopes give, for each of
+  the two ways the sides of a kink can pair up, the steepest descent of the piecewise-linear
+  model (the least-norm point of the two pieces' gradients); one trial each, and where one
+  descends a line search that doubles the step up to the box, then the pattern search again
+  from there. It is for thin valleys that run almost, not exactly, along an axis: on the
+  calibrated facade (natural ventilation up to its bound while the shading eases by a few
+  hundredths, at diffuse-only grid points) the pattern search stops anywhere along the floor
+  at 2.3 % of the points; the kink search takes the cold default from 97.74 % to 99.51 % of
+  points within tolerance for 2.8 more evaluations per point, and the warm-started solve to
+  99.93 % at 24.7 evaluations per point (96.91 % at 23.2 without it, the same warm settings;
+  ``benchmarks/bench_warmstart.py``, table below). Gains below
+  :data:`~.kink.MIN_GAIN` (1e-6) of the cost are not taken, so nearly flat valleys keep the
+  pattern search's point (the chilled-water sub-table is unchanged to the bit);
+* from **three controls** on, the cutting-plane search (:mod:`.bundle`): where two or more
+  kinks that are not aligned with the control axes cross, the directions of descent form a
+  thin cone around the kinks' intersection (about 1 % of all directions on
+  ``tests/analytic.py`` ``kinked3``, 0.01-0.1 % on ``kinked4``), which no coordinate,
+  diagonal or rotated poll direction meets, nor the kink search's pairs of axes (forced on
+  kinked3: 22.9 % of points cold, 14.3 % warm). A cutting-plane model of the objective around
+  the point (the gradients of the pieces that meet there, by forward differences) gives the
+  direction of least model increase (the least-norm point of their convex hull and of the
+  active bounds' normal cone, as in gradient sampling); a trial along it either decreases the
+  cost (then a line search) or adds one more piece to the model, until a descent is found or
+  none is left. With two controls it reaches 100 % on the facade too, at 130.8 evaluations
+  per point cold and 59.1 warm, which is why two controls get the kink search.
 
 On ``kinked3`` (735 points, 3 controls, steps 0.1 / 0.3 / 0.05) and ``kinked4`` (216 points,
 4 controls, x4's optimum on its bound), within 1e-3 (abs + rel) of the exact optimum, through
@@ -119,10 +135,12 @@ Distinct evaluations per point (all points, the cold ones included), cache on
 ===============================================================  ==========  ========
 settings                                                         within      evals/pt
 ===============================================================  ==========  ========
-facade, default, cold                                            97.74 %     96.0
-facade, default + warm_start (16 cold points 59.3, others 24.4)  97.53 %     24.6
-facade, stall search forced, cold                                100.0 %     130.8
-facade, stall search forced, + warm_start                        100.0 %     60.5
+facade, default (kink search), cold                              99.51 %     98.8
+facade, default + warm_start (16 cold points 69.7, others 24.5)  99.93 %     24.7
+facade, without the kink search, cold                            97.74 %     96.0
+facade, without the kink search, + warm_start                    96.91 %     23.2
+facade, cutting-plane search forced, cold                        100.0 %     130.8
+facade, cutting-plane search forced, + warm_start                100.0 %     59.1
 kinked3, default, cold                                           100.0 %     387
 kinked3, default + warm_start (16 cold points 312, others 61)    100.0 %     66.3
 clipped3, default, cold                                          60.3 %      879
@@ -132,23 +150,24 @@ clipped3, default + warm_start                                   90.8 %      150
 (facade, calibrated defaults of commit 98be850: within the tolerance of
 ``benchmarks/bench_solve.py`` of the 101 x 101 exhaustive optimum; kinked3, clipped3: within
 1e-3 of the exact one.) The issue's target, at most 30 evaluations per point on the facade at
->= 99 % of points within tolerance, is met for the evaluations (24.6) but not for the accuracy:
-the calibrated facade has thin off-axis kink valleys (natural ventilation up to its bound as
-the shading eases a little) that neither the coordinate, diagonal nor rotated polls follow from
-a start on the wrong side, at 2.5 % of the points warm and 2.3 % cold (a warm start three mesh
-levels finer instead of one: 5 %); the stall search does (60.5 warm against 130.8 cold, both at
-100 %). Before that calibration, with the warm start three levels finer, 23.4 at 100 % (88.1
-cold at 99.97 %; benchmark at commit 8acf6ff); the former scheme, a stride-2 sub-grid with
-multilinear starts and Hooke-Jeeves, gave 42.8 at 99.2 % (benchmark at commit 1b4751f). Tried
-in development and not adopted: stopping the refinement where the poll's changes bound the
-remaining gain below the tolerance (on the facade's steep kinks that bound almost never falls
-below it); a finer last mesh, diagonal or rotating polls, Hooke-Jeeves pattern moves in the
-warm search (none follows the valleys above). Warm starts stay opt-in because a warm-started
-point's result depends on its neighbours, so the table would no longer equal an online MPC at
-the grid nodes (``tests/test_simulate.py`` checks that for the default); and the phases run one
-after the other (13 on the facade), so with many workers the early small phases leave workers
-idle (the benchmark prints the critical path: 2.6 times fewer evaluations than cold with 64
-workers, 3.9 times with one).
+>= 99 % of points within tolerance, is met with the kink search: 24.7 at 99.93 % (2 points
+outside the tolerance). Without it the warm search gave 24.6 at 97.53 % (one level finer than
+cold instead of two): the thin off-axis
+kink valleys above defeat the coordinate, diagonal and rotated polls from a start on the wrong
+side (a warm start three mesh levels finer instead of one: 95.0 %). Before that calibration,
+with the warm start three levels finer, 23.4 at 100 % (88.1 cold at 99.97 %; benchmark at
+commit 8acf6ff); the former scheme, a stride-2 sub-grid with multilinear starts and
+Hooke-Jeeves, gave 42.8 at 99.2 % (benchmark at commit 1b4751f). Tried in development and not
+adopted: stopping the refinement where the poll's changes bound the remaining gain below the
+tolerance (on the facade's steep kinks that bound almost never falls below it); a finer last
+mesh, diagonal or rotating polls, Hooke-Jeeves pattern moves in the warm search (none follows
+the valleys above); a cross-check of each point against its neighbours' optima (the
+neighbours stop in the same valleys). Warm starts stay opt-in because a warm-started point's
+result depends on its neighbours, so the table would no longer equal an online MPC at the grid
+nodes (``tests/test_simulate.py`` checks that for the default); and the phases run one after
+the other (13 on the facade), so with many workers the early small phases leave workers idle
+(the benchmark prints the critical path: 2.3 times fewer evaluations than cold with 64
+workers, 4.0 times with one).
 
 ``OptimizerSettings(poll="coordinate", mesh_size_divider=2)`` is GenOpt's algorithm exactly
 (the scalar reference :func:`~.hooke_jeeves.hooke_jeeves_scalar`, which the batched iterates

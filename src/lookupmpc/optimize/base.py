@@ -111,11 +111,14 @@ class OptimizerSettings:
         hits not counted. Checked where an exploration ends, so a point may overrun it by at
         most 2 m evaluations; the point's status is then ``max_evaluations``. None: no cap.
     stall_search : str
-        What follows the GPS search of each point (:mod:`lookupmpc.optimize.bundle`):
-        ``"bundle"`` a cutting-plane search for a descent direction where kinks cross (off the
-        GPS mesh: a departure from GenOpt), then line searches, until no descent direction is
-        left; ``"none"`` nothing (GenOpt); ``"auto"`` (the default) ``"bundle"`` unless
-        ``poll = "coordinate"``, so that GenOpt's settings give GenOpt's algorithm.
+        What follows the GPS search of each point (off the GPS mesh: a departure from
+        GenOpt): ``"kink"`` the kink-line search of :mod:`lookupmpc.optimize.kink` (descent
+        along a thin valley the coordinate poll's slopes point to, then the pattern search
+        again); ``"bundle"`` the cutting-plane search of :mod:`lookupmpc.optimize.bundle` (a
+        descent direction where kinks cross, then line searches, until none is left);
+        ``"none"`` nothing (GenOpt); ``"auto"`` (the default) ``"kink"`` for two controls,
+        ``"bundle"`` from three, ``"none"`` for one control or ``poll = "coordinate"`` (so
+        that GenOpt's settings give GenOpt's algorithm).
     exhaustive_points : int
         Points per control of the exhaustive validation search (101 gives a 101 x 101 grid for
         two controls).

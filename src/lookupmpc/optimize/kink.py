@@ -8,8 +8,10 @@ heating and the other into cooling, and a pattern search stops anywhere along th
 the facade case of chapter 4 with natural ventilation between 4 and 89 % where the optimum
 ventilates fully; ``benchmarks/bench_warmstart.py``). The cutting-plane stall search
 (:mod:`lookupmpc.optimize.bundle`) finds the way out but builds its model from
-forward-difference gradients at every point, about 36 evaluations per point on the facade.
-This search reads the way out from the complete poll that has just failed.
+forward-difference gradients at every point: on the cold facade 130.8 evaluations per point
+against 96.0 for the pattern search alone. This search reads the way out from the complete
+poll that has just failed: 98.8 per point, and 99.51 % of the points within the benchmark's
+tolerance of the exhaustive optimum instead of 97.74 %.
 
 At a point ``x`` where the coordinate poll failed on mesh step ``h`` (in each control's
 units), let ``p_i = (f(x + h_i e_i) - f(x)) / 1`` and ``q_i = (f(x - h_i e_i) - f(x))``,

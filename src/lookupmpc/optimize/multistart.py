@@ -100,7 +100,7 @@ def multistart_hooke_jeeves(
     Problem ``p``'s start ``s`` is batch problem ``p * S + s``; all ``n * S`` searches run in
     lockstep in one :func:`~lookupmpc.optimize.hooke_jeeves.hooke_jeeves_batch` call, so each
     round is still one call of ``fun``. The best start per problem is kept, and then improved
-    by the stall search of ``settings.stall_search`` (:mod:`lookupmpc.optimize.bundle`).
+    by the stall search of ``settings.stall_search`` (:func:`stall_search_of`).
 
     Parameters
     ----------
@@ -163,12 +163,15 @@ def multistart_hooke_jeeves(
 def stall_search_of(settings: OptimizerSettings, m: int = 3) -> str:
     """The stall search ``settings.stall_search`` means for ``m`` controls, checked.
 
-    ``"auto"`` is ``"bundle"`` for ``m >= 3`` unless ``poll = "coordinate"`` (GenOpt), else
-    ``"none"``: with two controls a stall point lies on one kink, whose descent directions are
-    a wide wedge that the rotating poll finds (facade: 99.93 % of points within tolerance
-    without the stall search, 100 % with it at 5 times the CPU time and 30 % more
-    evaluations); from three controls on, crossing kinks leave cones of 1 % of the directions
-    or less (``benchmarks/bench_robust.py``).
+    ``"auto"`` is ``"none"`` for ``poll = "coordinate"`` (GenOpt's algorithm) or one control,
+    ``"kink"`` (:mod:`lookupmpc.optimize.kink`) for two controls and ``"bundle"``
+    (:mod:`lookupmpc.optimize.bundle`) from three on. With two controls a stall point lies on
+    one kink, and the failed poll's slopes point along it: facade cold 99.51 % of points
+    within tolerance at 98.8 evaluations per point, against 100 % at 130.8 with the
+    cutting-plane search and 97.74 % at 96.0 without either; from three controls on, crossing
+    kinks leave cones of 1 % of the directions or less, which only the cutting-plane model
+    finds (kinked3: 100 % against 22.9 % with the kink search; ``benchmarks/bench_warmstart.py``,
+    ``benchmarks/bench_robust.py``).
 
     Raises
     ------
