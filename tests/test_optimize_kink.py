@@ -59,6 +59,10 @@ def test_default_follows_the_valley_that_the_pattern_search_misses() -> None:
     np.testing.assert_allclose(res.fun, f_star, atol=1e-3)
     np.testing.assert_allclose(res.x, x_star, atol=1e-4)
     assert np.all(res.nfev > plain.nfev)
+    # the cutting-plane search gets there too, at more evaluations
+    cut = minimize(valley, n, BOX, OptimizerSettings(stall_search="bundle"))
+    np.testing.assert_allclose(cut.fun, f_star, atol=1e-3)
+    assert res.nfev.sum() < cut.nfev.sum()
 
 
 def test_kink_search_is_independent_of_the_batch() -> None:
@@ -85,9 +89,10 @@ def test_smooth_minima_and_points_on_bounds_are_left_alone() -> None:
     x1, f1, nfev = kink_search(bowl, BOX, settings, expanding_search, x, f)
     np.testing.assert_array_equal(x1, x)
     np.testing.assert_array_equal(f1, f)
-    # the interior point: its 2 m poll values only (at a symmetric minimum both pairings of
-    # the sides have g = 0, so no candidate is tried); on a bound: nothing
-    np.testing.assert_array_equal(nfev, [2 * 2, 0, 0])
+    # the interior point: its 2 m poll values and the 2 m one step further (at a symmetric
+    # minimum both pairings of the sides have g = 0, so no candidate is tried); on a bound:
+    # nothing
+    np.testing.assert_array_equal(nfev, [4 * 2, 0, 0])
 
 
 def test_gains_below_min_gain_are_not_taken() -> None:

@@ -72,9 +72,9 @@ off, so GenOpt's settings stay GenOpt's algorithm):
   from there. It is for thin valleys that run almost, not exactly, along an axis: on the
   calibrated facade (natural ventilation up to its bound while the shading eases by a few
   hundredths, at diffuse-only grid points) the pattern search stops anywhere along the floor
-  at 2.3 % of the points; the kink search takes the cold default from 97.74 % to 99.51 % of
-  points within tolerance for 2.8 more evaluations per point, and the warm-started solve to
-  99.93 % at 24.7 evaluations per point (96.91 % at 23.2 without it, the same warm settings;
+  at 2.3 % of the points; the kink search takes the cold default from 97.74 % to 99.79 % of
+  points within tolerance for 1.9 more evaluations per point, and the warm-started solve to
+  99.93 % at 24.4 evaluations per point (96.91 % at 23.2 without it, the same warm settings;
   ``benchmarks/bench_warmstart.py``, table below). Gains below
   :data:`~.kink.MIN_GAIN` (1e-6) of the cost are not taken, so nearly flat valleys keep the
   pattern search's point (the chilled-water sub-table is unchanged to the bit);
@@ -135,8 +135,8 @@ Distinct evaluations per point (all points, the cold ones included), cache on
 ===============================================================  ==========  ========
 settings                                                         within      evals/pt
 ===============================================================  ==========  ========
-facade, default (kink search), cold                              99.51 %     98.8
-facade, default + warm_start (16 cold points 69.7, others 24.5)  99.93 %     24.7
+facade, default (kink search), cold                              99.79 %     97.9
+facade, default + warm_start (16 cold points 63.1, others 24.1)  99.93 %     24.4
 facade, without the kink search, cold                            97.74 %     96.0
 facade, without the kink search, + warm_start                    96.91 %     23.2
 facade, cutting-plane search forced, cold                        100.0 %     130.8
@@ -150,7 +150,7 @@ clipped3, default + warm_start                                   90.8 %      150
 (facade, calibrated defaults of commit 98be850: within the tolerance of
 ``benchmarks/bench_solve.py`` of the 101 x 101 exhaustive optimum; kinked3, clipped3: within
 1e-3 of the exact one.) The issue's target, at most 30 evaluations per point on the facade at
->= 99 % of points within tolerance, is met with the kink search: 24.7 at 99.93 % (2 points
+>= 99 % of points within tolerance, is met with the kink search: 24.4 at 99.93 % (2 points
 outside the tolerance). Without it the warm search gave 24.6 at 97.53 % (one level finer than
 cold instead of two): the thin off-axis
 kink valleys above defeat the coordinate, diagonal and rotated polls from a start on the wrong
@@ -166,7 +166,7 @@ neighbours stop in the same valleys). Warm starts stay opt-in because a warm-sta
 result depends on its neighbours, so the table would no longer equal an online MPC at the grid
 nodes (``tests/test_simulate.py`` checks that for the default); and the phases run one after
 the other (13 on the facade), so with many workers the early small phases leave workers idle
-(the benchmark prints the critical path: 2.3 times fewer evaluations than cold with 64
+(the benchmark prints the critical path: 2.5 times fewer evaluations than cold with 64
 workers, 4.0 times with one).
 
 ``OptimizerSettings(poll="coordinate", mesh_size_divider=2)`` is GenOpt's algorithm exactly

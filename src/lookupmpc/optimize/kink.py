@@ -10,28 +10,35 @@ ventilates fully; ``benchmarks/bench_warmstart.py``). The cutting-plane stall se
 (:mod:`lookupmpc.optimize.bundle`) finds the way out but builds its model from
 forward-difference gradients at every point: on the cold facade 130.8 evaluations per point
 against 96.0 for the pattern search alone. This search reads the way out from the complete
-poll that has just failed: 98.8 per point, and 99.51 % of the points within the benchmark's
+poll that has just failed: 97.9 per point, and 99.79 % of the points within the benchmark's
 tolerance of the exhaustive optimum instead of 97.74 %.
 
 At a point ``x`` where the coordinate poll failed on mesh step ``h`` (in each control's
-units), let ``p_i = (f(x + h_i e_i) - f(x)) / 1`` and ``q_i = (f(x - h_i e_i) - f(x))``,
-slopes per mesh step. If one kink line of ``f = max(s_1 . d, s_2 . d)`` passes through ``x``,
-the pieces' gradients have, along each axis ``i``, the components ``p_i`` (the piece
-rising on the ``+`` side) and ``-q_i``; for a pair of axes ``(i, j)`` either the same piece
-rises on both ``+`` sides (``s_1 = (p_i, p_j)``, ``s_2 = (-q_i, -q_j)``) or on opposite ones
-(``s_1 = (p_i, -q_j)``, ``s_2 = (-q_i, p_j)``). For each of the two pairings the steepest
-descent of the piecewise-linear model is ``d = -g / |g|``, ``g`` the least-norm point of the
-segment ``[s_1, s_2]`` (as in gradient sampling, Burke, Lewis & Overton 2005): for the
-right pairing it runs along the kink, descending at rate ``|g|``. Each candidate costs one
+units), the kink passes within one step of ``x``, so the poll's own secants mix the two
+pieces; one step further out each side lies on one piece, and ``p_i = f(x + 2 h_i e_i) -
+f(x + h_i e_i)``, ``q_i = f(x - 2 h_i e_i) - f(x - h_i e_i)`` are the pieces' slopes per mesh
+step. If one kink line of ``f = max(s_1 . d, s_2 . d)`` passes through ``x``, the pieces'
+gradients have, along each axis ``i``, the components ``p_i`` (the piece on the ``+`` side)
+and ``-q_i``; for a pair of axes ``(i, j)`` either the same piece lies on both ``+`` sides
+(``s_1 = (p_i, p_j)``, ``s_2 = (-q_i, -q_j)``) or on opposite ones (``s_1 = (p_i, -q_j)``,
+``s_2 = (-q_i, p_j)``). For each of the two pairings the steepest descent of the
+piecewise-linear model is ``d = -g / |g|``, ``g`` the least-norm point of the segment
+``[s_1, s_2]`` (as in gradient sampling, Burke, Lewis & Overton 2005): for the right pairing
+it runs along the kink, descending at rate ``|g|``. (The first steps' secants instead, which
+on the facade point a few hundredths of a radian off the valley, left 14 cold points of 2880
+outside the tolerance against 6, at 0.9 more evaluations per point.) Each candidate costs one
 evaluation at ``x + h d``; a decrease starts a line search that doubles the step while the
-cost decreases, and the pattern search then restarts there on its finest mesh (with mesh
-expansion, :mod:`lookupmpc.optimize.expanding`), to follow the next kink or bound. Rounds
-repeat while a candidate descends, at most :data:`ROUNDS` times.
+cost decreases, up to where the ray leaves the box, and the pattern search then restarts
+there on its finest mesh (with mesh expansion, :mod:`lookupmpc.optimize.expanding`), to
+follow the next kink or bound. Rounds repeat while a candidate descends, at most
+:data:`ROUNDS` times.
 
 Cost where nothing descends: the ``2 m`` poll values (evaluated again here, since the search
-before keeps no cache across calls) and ``m (m - 1)`` candidates per point whose controls
-are all strictly inside their bounds; points with a control on a bound are left to the
-pattern search (descent along the bound is a coordinate direction). Points leave the mesh
+before keeps no cache across calls), the ``2 m`` one step further and up to ``m (m - 1)``
+candidates per point whose controls all lie two steps or more inside their bounds; points
+with a control on a bound are left to the pattern search (descent along the bound is a
+coordinate direction; a valley that leaves a bound into the box is missed, as at the last 6
+cold facade points outside the tolerance, shading on its bound). Points leave the mesh
 of the search: the result is off GenOpt's lattice, like the cutting-plane stall search's.
 
 Each problem's arithmetic is independent of the other problems of the batch, so the results
@@ -93,8 +100,8 @@ def kink_directions(plus: NDArray[np.float64], minus: NDArray[np.float64]) -> ND
     Parameters
     ----------
     plus, minus : ndarray, shape (k, m)
-        ``p_i = f(x + h_i e_i) - f(x)`` and ``q_i = f(x - h_i e_i) - f(x)``, per mesh step
-        (positive where the poll failed).
+        The pieces' slopes per mesh step on the ``+`` and ``-`` side of each axis
+        (``p_i``, ``q_i`` of the module text).
 
     Returns
     -------
@@ -189,19 +196,24 @@ def kink_search(
             break
         k = active.size
         xa, fa = x[active], f[active]
-        # the failed poll's slopes per mesh step
+        # the failed poll: f one mesh step away along each axis
         offsets = np.concatenate([np.diag(h), -np.diag(h)])  # (2 m, m)
         rows = (xa[:, None, :] + offsets[None]).reshape(k * 2 * m, m)
         values = evaluate(rows, np.repeat(active, 2 * m)).reshape(k, 2 * m)
-        plus, minus = values[:, :m] - fa[:, None], values[:, m:] - fa[:, None]
         # a coordinate step that descends (the search stopped elsewhere): no kink here
-        stalled = np.all((plus >= 0) & (minus >= 0), axis=1)
-        cand = kink_directions(plus, minus)  # (k, C, m)
+        stalled = np.flatnonzero(np.all(values >= fa[:, None], axis=1))
+        # the pieces' slopes one step further out: where the search stalled, the kink passes
+        # within one step of x, so the first step's secant mixes the two pieces
+        rows = (xa[stalled, None, :] + 2.0 * offsets[None]).reshape(stalled.size * 2 * m, m)
+        outer = evaluate(rows, np.repeat(active[stalled], 2 * m)).reshape(stalled.size, 2 * m)
+        slope = outer - values[stalled]
+        cand = np.zeros((k, max(m * (m - 1), 0), m))
+        cand[stalled] = kink_directions(slope[:, :m], slope[:, m:])
         best_f = fa.copy()
         best_d = np.zeros((k, m))
         for c in range(cand.shape[1]):
             d = cand[:, c]
-            use = np.flatnonzero(stalled & (np.abs(d).sum(axis=1) > 0))
+            use = np.flatnonzero(np.abs(d).sum(axis=1) > 0)
             if not use.size:
                 continue
             trial = xa[use] + d[use] * h
@@ -258,5 +270,5 @@ def kink_search(
         f[who[keep]] = fb[keep]
         # the next round where the point moved and is still inside the box
         nxt = who[keep]
-        active = nxt[np.all((x[nxt] - h > lower) & (x[nxt] + h < upper), axis=1)]
+        active = nxt[np.all((x[nxt] - 2.0 * h >= lower) & (x[nxt] + 2.0 * h <= upper), axis=1)]
     return x, f, nfev
