@@ -46,7 +46,7 @@ from lookupmpc.control import LookupController, OnlineMPC, RuleController
 from lookupmpc.optimize import minimize
 from lookupmpc.optimize.base import ControlBounds, OptimizerSettings
 from lookupmpc.simulate import compare, simulate
-from lookupmpc.weather import facade_disturbances, read_epw
+from lookupmpc.weather import facade_disturbances, glazing_transmitted, read_epw, solar_on_surface
 
 #: Published figures: name -> (value, weight). Savings and shares in percent, energy in kWh/m².
 #: Weights: one percentage point of any figure counts the same; the baseline's kWh/m² counts
@@ -87,9 +87,11 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "heating_efficiency": (0.7, 0.95, "older (0.7) to condensing (0.95) gas furnace"),
     "gains_peak": (6.0, 18.0, "weekday peak of people + plugs [W/m²], within the grid"),
     "solar_scale": (0.75, 1.0, "weather reader's irradiance relative to pvlib's"),
+    "iam_b0": (0.0, 0.2, "ASHRAE incidence-angle coefficient: 0 none, ~0.1 single, ~0.17 double"),
+    "floor_depth": (3.0, 6.0, "depth of the perimeter zone behind the 4 m facade [m]"),
 }
 
-FACADE_WIDTH, FACADE_HEIGHT = 4.0, 3.0  # [m]; floor 4 m x 5 m = 20 m²
+FACADE_WIDTH, FACADE_HEIGHT = 4.0, 3.0  # [m]; floor 4 m x depth (5 m: 20 m²)
 
 #: The facade's end uses (KPIs): name -> plant output [W/m²].
 END_USES = {"heating": "heating_power", "cooling": "cooling_power", "lighting": "lighting_power"}
@@ -107,8 +109,10 @@ class Setting:
     def model_parameters(self) -> dict[str, float]:
         """The :class:`FacadeParameters` overrides of this setting."""
         v = dict(self.values)
-        derived = ("window_fraction", "gains_peak", "solar_scale")
+        derived = ("window_fraction", "gains_peak", "solar_scale", "iam_b0", "floor_depth")
         out = {k: float(v[k]) for k in v if k not in derived}
+        if "floor_depth" in v:
+            out["floor_area"] = FACADE_WIDTH * float(v["floor_depth"])
         if "window_fraction" in v:
             facade_area = FACADE_WIDTH * FACADE_HEIGHT
             out["window_area"] = facade_area * float(v["window_fraction"])
@@ -117,6 +121,7 @@ class Setting:
 
 
 _WEATHER: dict[str, pd.DataFrame] = {}
+_SOLAR: dict[str, pd.DataFrame] = {}
 
 
 def gains_schedule(
@@ -132,9 +137,16 @@ def gains_schedule(
 def disturbances(setting: Setting) -> pd.DataFrame:
     """Hourly disturbances of the setting (San Francisco TMY3)."""
     if setting.sky_model not in _WEATHER:
-        frame = facade_disturbances(read_epw("san_francisco"), model=setting.sky_model)
+        weather = read_epw("san_francisco")
+        frame = facade_disturbances(weather, model=setting.sky_model)
         _WEATHER[setting.sky_model] = frame[["temp_air", "direct_solar", "diffuse_solar"]]
+        _SOLAR[setting.sky_model] = solar_on_surface(weather, 90.0, 180.0, model=setting.sky_model)
     frame = _WEATHER[setting.sky_model].copy()
+    b0 = float(setting.values.get("iam_b0", 0.0))
+    if b0 > 0.0:
+        direct, diffuse = glazing_transmitted(_SOLAR[setting.sky_model], b0)
+        frame["direct_solar"] = direct
+        frame["diffuse_solar"] = diffuse
     scale = float(setting.values.get("solar_scale", 1.0))
     frame["direct_solar"] *= scale
     frame["diffuse_solar"] *= scale
@@ -326,12 +338,15 @@ def screen(
     seed: int,
     fixed: Mapping[str, float],
     out: str = "",
+    grid_spacing: bool = True,
+    start_weekday: int | None = None,
 ) -> list[dict[str, Any]]:
     """Space-filling prescreen for multi-start: a Latin hypercube of ``samples`` points.
 
-    Each point is evaluated with every discrete option in ``options`` (full objective,
-    Table 4 included). Returns the records sorted by loss (the ``--out`` format), and writes
-    them to ``out`` as they come if given, so that ``--start`` can continue from the best.
+    Each point is evaluated with every discrete option in ``options`` (Table 4 included
+    unless ``grid_spacing`` is false). Returns the records sorted by loss (the ``--out``
+    format), and writes them to ``out`` every 20 samples if given (a checkpoint: an
+    interrupted screen keeps its records), so that ``--start`` can continue from the best.
     """
     from scipy.stats import qmc
 
@@ -346,7 +361,7 @@ def screen(
         }
         for sky, weekdays in options:
             try:
-                fig = figures(Setting(values, sky, weekdays))
+                fig = figures(Setting(values, sky, weekdays, start_weekday), grid_spacing)
                 f = loss(fig)
             except (ValueError, FloatingPointError):
                 fig, f = {}, float("inf")
@@ -354,16 +369,18 @@ def screen(
                 {
                     "sky_model": sky,
                     "weekdays_only": weekdays,
+                    "start_weekday": start_weekday,
                     "loss": f,
                     "values": values,
                     "figures": fig,
                 }
             )
             print(f"  sample {i:4d} {sky:9s} weekdays {weekdays!s:5s} loss {f:9.1f}", flush=True)
-        records.sort(key=lambda r: r["loss"])
-        if out:
+        if out and (i % 20 == 19 or i == samples - 1):
+            records.sort(key=lambda r: r["loss"])
             with open(out, "w") as fh:
-                json.dump(records, fh, indent=1)
+                json.dump(records, fh)
+    records.sort(key=lambda r: r["loss"])
     return records
 
 
@@ -375,6 +392,8 @@ def current_values() -> dict[str, float]:
     out["window_fraction"] = p.window_area / (FACADE_WIDTH * FACADE_HEIGHT)
     out["gains_peak"] = sched_peak
     out["solar_scale"] = float(getattr(fs, "SOLAR_SCALE", 1.0))
+    out["iam_b0"] = float(getattr(fs, "IAM_B0", 0.0))
+    out["floor_depth"] = p.floor_area / FACADE_WIDTH
     return out
 
 
@@ -536,6 +555,9 @@ def main() -> None:
     parser.add_argument("--step", type=float, default=0.2, help="initial step (normalized)")
     parser.add_argument("--out", default="", help="write the result as JSON here")
     parser.add_argument("--start", default="", help="JSON file of a previous run: start there")
+    parser.add_argument(
+        "--start-rank", type=int, default=0, help="with --start: the K-th best record (0 = best)"
+    )
     parser.add_argument("--fix", default="", help="comma-separated names=values to hold fixed")
     parser.add_argument(
         "--samples", type=int, default=0, help="Latin-hypercube prescreen of N points (multi-start)"
@@ -555,9 +577,9 @@ def main() -> None:
     setting = default_setting()
     if args.start:
         with open(args.start) as fh:
-            previous = min(json.load(fh), key=lambda r: r["loss"])
+            previous = sorted(json.load(fh), key=lambda r: r["loss"])[args.start_rank]
         setting = Setting(
-            previous["values"],
+            {**current_values(), **previous["values"]},
             previous["sky_model"],
             previous["weekdays_only"],
             previous.get("start_weekday"),
@@ -607,7 +629,16 @@ def main() -> None:
     names = [n for n in RANGES if n not in fixed]
     if args.samples:
         fixed_values = {k: float(v) for k, v in fixed.items()}
-        records = screen(names, options, args.samples, args.seed, fixed_values, args.out)
+        records = screen(
+            names,
+            options,
+            args.samples,
+            args.seed,
+            {**setting.values, **fixed_values},
+            args.out,
+            grid_spacing=not args.no_grid_spacing,
+            start_weekday=setting.start_weekday,
+        )
         for r in records[:5]:
             print(f"loss {r['loss']:.1f} sky {r['sky_model']} weekdays_only {r['weekdays_only']}")
             print(json.dumps({k: round(v, 4) for k, v in r["values"].items()}))

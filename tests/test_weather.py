@@ -18,6 +18,7 @@ from lookupmpc.weather import (
     Weather,
     bundled_weather,
     facade_disturbances,
+    glazing_transmitted,
     read_epw,
     solar_on_surface,
     sun_position,
@@ -273,6 +274,30 @@ def test_facade_disturbances(sf: Weather, sf_window: pd.DataFrame) -> None:
     assert disturbances.index.equals(sf.index)
     np.testing.assert_allclose(disturbances["direct_solar"], sf_window["poa_direct"])
     np.testing.assert_allclose(disturbances["diffuse_solar"], sf_window["poa_diffuse"])
+
+
+def test_glazing_incidence_modifier(sf: Weather, sf_window: pd.DataFrame) -> None:
+    direct0, diffuse0 = glazing_transmitted(sf_window, 0.0)
+    np.testing.assert_allclose(direct0, sf_window["poa_direct"])
+    np.testing.assert_allclose(diffuse0, sf_window["poa_diffuse"])
+    direct, diffuse = glazing_transmitted(sf_window, 0.1)
+    aoi = np.radians(sf_window["aoi"].to_numpy())
+    lit = sf_window["poa_direct"].to_numpy() > 50.0
+    # ASHRAE modifier 1 - b0 (1/cos(aoi) - 1), by hand, where the beam is lit.
+    expected = sf_window["poa_direct"].to_numpy() * np.maximum(1 - 0.1 * (1 / np.cos(aoi) - 1), 0)
+    np.testing.assert_allclose(direct[lit], expected[lit], rtol=1e-9)
+    # Diffuse: one hemispherical factor below 1 (about 0.91 for b0 = 0.1 on a vertical pane).
+    ratio = diffuse[diffuse0 > 1.0] / diffuse0[diffuse0 > 1.0]
+    assert 0.85 < ratio.min() <= ratio.max() < 0.95
+    # The south window's summer beam (high incidence) loses far more than the winter beam.
+    month = pd.DatetimeIndex(sf_window.index).month
+    june = direct[month == 6].sum() / direct0[month == 6].sum()
+    december = direct[month == 12].sum() / direct0[month == 12].sum()
+    assert june < 0.6 < 0.9 < december
+    via = facade_disturbances(sf, iam_b0=0.1)
+    np.testing.assert_allclose(via["direct_solar"], direct)
+    with pytest.raises(ValueError, match="iam_b0"):
+        glazing_transmitted(sf_window, -0.1)
 
 
 def test_solar_argument_errors() -> None:

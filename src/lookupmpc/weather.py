@@ -60,6 +60,7 @@ __all__ = [
     "Weather",
     "bundled_weather",
     "facade_disturbances",
+    "glazing_transmitted",
     "read_epw",
     "solar_on_surface",
     "sun_position",
@@ -444,6 +445,7 @@ def facade_disturbances(
     surface_tilt: float = 90.0,
     albedo: float = 0.2,
     model: str = "isotropic",
+    iam_b0: float = 0.0,
 ) -> pd.DataFrame:
     """Disturbances of a window: ambient temperature and solar irradiance on the glass.
 
@@ -459,22 +461,71 @@ def facade_disturbances(
         Ground reflectance. [-]
     model : str, default "isotropic"
         Sky-diffuse model, see :func:`solar_on_surface`.
+    iam_b0 : float, default 0
+        ASHRAE incidence-angle coefficient of the glazing, see :func:`glazing_transmitted`;
+        0 gives the irradiance incident on the glass (no angle dependence). [-]
 
     Returns
     -------
     pandas.DataFrame
         Indexed like ``weather.data``, columns ``temp_air`` [°C], ``direct_solar`` and
-        ``diffuse_solar`` [W/m² of window].
+        ``diffuse_solar`` [W/m² of window]: incident on the glass, or with ``iam_b0 > 0``
+        weighted by the glazing's transmission relative to normal incidence.
     """
     solar = solar_on_surface(weather, surface_tilt, surface_azimuth, albedo=albedo, model=model)
+    direct, diffuse = glazing_transmitted(solar, iam_b0, surface_tilt)
     return pd.DataFrame(
         {
             "temp_air": weather.data["temp_air"],
-            "direct_solar": solar["poa_direct"],
-            "diffuse_solar": solar["poa_diffuse"],
+            "direct_solar": direct,
+            "diffuse_solar": diffuse,
         },
         index=weather.data.index,
     )
+
+
+def glazing_transmitted(
+    solar: pd.DataFrame, iam_b0: float, surface_tilt: float = 90.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Beam and diffuse irradiance weighted by the glazing's incidence-angle dependence.
+
+    A window's solar heat gain coefficient and visible transmittance are rated at normal
+    incidence and fall as the angle of incidence grows (ASHRAE Handbook of Fundamentals,
+    ch. 15, angular SHGC of glazings). With the ASHRAE incidence-angle modifier
+    ``K(aoi) = 1 - b0 (1/cos(aoi) - 1)`` (:func:`pvlib.iam.ashrae`, 0 beyond its root), the
+    beam becomes ``poa_direct * K(aoi)``; the sky and ground diffuse parts are multiplied by
+    the hemispherical averages of ``K`` (:func:`pvlib.iam.marion_diffuse`). The result is the
+    irradiance that, multiplied by the normal-incidence SHGC (eq. 10) or daylight coefficient
+    (eq. 11), gives the gain through the real glazing.
+
+    Parameters
+    ----------
+    solar : pandas.DataFrame
+        Output of :func:`solar_on_surface` (``poa_direct``, ``poa_sky_diffuse``,
+        ``poa_ground_diffuse``, ``aoi``).
+    iam_b0 : float
+        ASHRAE coefficient ``b0``: 0 = no angle dependence; about 0.1 fits clear single and
+        0.15-0.2 clear double glazing's angular SHGC. [-]
+    surface_tilt : float, default 90
+        Tilt of the window (for the diffuse averages). [°]
+
+    Returns
+    -------
+    tuple of ndarray
+        Weighted beam and diffuse irradiance [W/m² of window].
+    """
+    _check_range("iam_b0", iam_b0, 0.0, 1.0, "-")
+    direct = solar["poa_direct"].to_numpy(dtype=float)
+    sky = solar["poa_sky_diffuse"].to_numpy(dtype=float)
+    ground = solar["poa_ground_diffuse"].to_numpy(dtype=float)
+    if iam_b0 == 0.0:
+        return direct, sky + ground
+    pvlib = _require_pvlib("the glazing's incidence-angle modifier")
+    aoi = np.clip(solar["aoi"].to_numpy(dtype=float), 0.0, 90.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.nan_to_num(np.asarray(pvlib.iam.ashrae(aoi, b=iam_b0), dtype=float), nan=0.0)
+    diffuse = pvlib.iam.marion_diffuse("ashrae", surface_tilt, b=iam_b0)
+    return direct * k, sky * float(diffuse["sky"]) + ground * float(diffuse["ground"])
 
 
 # --------------------------------------------------------------------------- helpers

@@ -51,6 +51,12 @@ WEEKDAYS_ONLY = False
 SKY_MODEL = "isotropic"
 SOLAR_SCALE = 0.95
 
+#: ASHRAE incidence-angle coefficient ``b0`` of the glazing
+#: (:func:`lookupmpc.weather.glazing_transmitted`): the beam and diffuse irradiance of the
+#: disturbances are weighted by the glazing's transmission relative to normal incidence,
+#: to which the SHGC of eq. 10 and the daylight coefficients of eq. 11 refer; 0 = none.
+IAM_B0 = 0.0
+
 # Weekly schedule of people + plug gains [W/m² floor] by hour of day (Figure 16's values are
 # lost): an office occupied on weekdays with a lunch dip, lightly used on Saturday mornings,
 # and 2 W/m² of standby plug load otherwise; its weekday peak (6.0 W/m², the lower bound of
@@ -90,6 +96,7 @@ def annual_disturbances(
     surface_azimuth: float = 180.0,
     sky_model: str = SKY_MODEL,
     solar_scale: float = SOLAR_SCALE,
+    iam_b0: float = IAM_B0,
 ) -> pd.DataFrame:
     """Hourly facade disturbances of a TMY year.
 
@@ -103,18 +110,23 @@ def annual_disturbances(
         pvlib sky-diffuse model, see :func:`lookupmpc.weather.solar_on_surface`.
     solar_scale : float
         Factor on both irradiance components on the window. [-]
+    iam_b0 : float
+        ASHRAE incidence-angle coefficient of the glazing, see
+        :func:`lookupmpc.weather.glazing_transmitted` (0: irradiance incident on the
+        glass). [-]
 
     Returns
     -------
     DataFrame
         Indexed by the start of each hour (local standard time) with ``temp_air`` [°C],
         ``direct_solar`` and ``diffuse_solar`` on a vertical window [W/m²] (pvlib,
-        ``sky_model``, times ``solar_scale``) and ``internal_gains`` [W/m² floor].
+        ``sky_model``, weighted by the glazing's incidence-angle modifier ``iam_b0``, times
+        ``solar_scale``) and ``internal_gains`` [W/m² floor].
     """
     from ..weather import Weather, facade_disturbances, read_epw
 
     w = weather if isinstance(weather, Weather) else read_epw(weather)
-    frame = facade_disturbances(w, surface_azimuth=surface_azimuth, model=sky_model)
+    frame = facade_disturbances(w, surface_azimuth=surface_azimuth, model=sky_model, iam_b0=iam_b0)
     frame = frame[["temp_air", "direct_solar", "diffuse_solar"]].copy()
     frame[["direct_solar", "diffuse_solar"]] *= solar_scale
     frame["internal_gains"] = internal_gains_schedule(pd.DatetimeIndex(frame.index))
