@@ -206,6 +206,9 @@ def kink_search(
         # within one step of x, so the first step's secant mixes the two pieces
         rows = (xa[stalled, None, :] + 2.0 * offsets[None]).reshape(stalled.size * 2 * m, m)
         outer = evaluate(rows, np.repeat(active[stalled], 2 * m)).reshape(stalled.size, 2 * m)
+        # failed or infeasible evaluations (NaN, inf) around a point: no model of its kink
+        finite = np.all(np.isfinite(outer) & np.isfinite(values[stalled]), axis=1)
+        stalled, outer = stalled[finite], outer[finite]
         slope = outer - values[stalled]
         cand = np.zeros((k, max(m * (m - 1), 0), m))
         cand[stalled] = kink_directions(slope[:, :m], slope[:, m:])
