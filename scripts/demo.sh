@@ -7,7 +7,7 @@ OUT=demo-output
 LMPC=.venv/bin/lookupmpc
 mkdir -p "$OUT"
 echo "== 1. write the facade problem spec"
-$LMPC init facade "$OUT"
+$LMPC init facade "$OUT" --force  # the demo rewrites its own output
 echo "== 2. solve it over its 2880-point grid (resumable: $OUT/facade.sqlite)"
 $LMPC solve "$OUT/facade.toml" --out "$OUT/facade.nc" --store "$OUT/facade.sqlite" --restart
 $LMPC status "$OUT/facade.sqlite"
