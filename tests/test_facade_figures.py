@@ -48,23 +48,23 @@ DISSERTATION = {
 
 #: Our figures when the calibration was adopted (same units as DISSERTATION).
 PINNED = {
-    "baseline_year": 54.89,
-    "lookup_year": 43.06,
-    "lookup_mar": 59.04,
-    "mpc_mar": 67.60,
-    "lookup_jun": 13.78,
-    "mpc_jun": 32.36,
-    "lookup_dec": 60.66,
-    "mpc_dec": 68.22,
-    "lookup_six": 49.87,
-    "mpc_six": 60.15,
-    "captured_mar": 87.33,
-    "captured_jun": 42.57,
-    "captured_dec": 88.91,
-    "captured_six": 82.92,
-    "captured_400": 79.57,
-    "captured_200": 82.58,
-    "captured_100": 91.16,
+    "baseline_year": 54.45,
+    "lookup_year": 43.83,
+    "lookup_mar": 59.33,
+    "mpc_mar": 68.03,
+    "lookup_jun": 13.42,
+    "mpc_jun": 31.40,
+    "lookup_dec": 60.78,
+    "mpc_dec": 68.32,
+    "lookup_six": 50.38,
+    "mpc_six": 60.45,
+    "captured_mar": 87.21,
+    "captured_jun": 42.73,
+    "captured_dec": 88.96,
+    "captured_six": 83.34,
+    "captured_400": 79.66,
+    "captured_200": 82.96,
+    "captured_100": 91.92,
 }
 
 #: Pinned tolerance: 0.2 percentage points, 0.1 kWh/m² for the baseline energy.
@@ -107,7 +107,7 @@ def test_headline_figure_is_pinned(all_figures, name):
 #: Figures the calibration has not brought within 5 points yet (docs/results-facade.md,
 #: "Side by side"). Strict: a change that fixes one makes its test fail, so that this set and
 #: the docs are updated with it.
-NOT_YET_WITHIN_FIVE = {"lookup_mar", "mpc_jun"}
+NOT_YET_WITHIN_FIVE = {"lookup_year"}
 
 
 @pytest.mark.parametrize("name", sorted(set(DISSERTATION) - NOT_YET_WITHIN_FIVE))

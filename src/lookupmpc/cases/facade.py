@@ -147,6 +147,7 @@ def problem(
             disturbance_parameters={
                 "sky_model": facade_study.SKY_MODEL,
                 "solar_scale": facade_study.SOLAR_SCALE,
+                "iam_b0": facade_study.IAM_B0,
             },
             hours=facade_study.OCCUPIED_HOURS,
             weekdays_only=facade_study.WEEKDAYS_ONLY,

@@ -70,8 +70,10 @@ class FacadeParameters:
         Zone temperature setpoint. [°C]
     beta_direct, beta_diffuse : float
         Daylight illuminance at the reference point per unit direct / diffuse irradiance on
-        the window (eq. 11; calibrated, 0.5-10 and 1-10; the fit puts beam at the upper and
-        diffuse at the lower bound of its range). [lx/(W/m²)]
+        the window (eq. 11; calibrated, 0.5-10 and 1-10; the fit puts beam near the upper and
+        diffuse at the lower bound of its range). The irradiance is weighted by the glazing's
+        incidence-angle modifier (``facade_study.IAM_B0``), so both refer to normal
+        incidence, as the SHGC does. [lx/(W/m²)]
     light_setpoint : float
         Illuminance setpoint of the dimmable lights (calibrated, 300-750). [lx]
     lighting_power_density : float
@@ -93,18 +95,18 @@ class FacadeParameters:
     # Calibrated: .venv/bin/python benchmarks/calibrate_facade.py (docs/results-facade.md).
     window_area: float = 9.6
     wall_area: float = 2.4
-    u_wall: float = 1.085
-    u_window: float = 3.98
+    u_wall: float = 1.17
+    u_window: float = 4.03
     shgc: float = 0.574
     infil_min: float = 1.5
     infil_max: float = 2.0
     rho_air: float = 1.2
     cp_air: float = 1005.0
     temp_zone: float = 22.0
-    beta_direct: float = 9.99
+    beta_direct: float = 9.28
     beta_diffuse: float = 1.02
-    light_setpoint: float = 456.0
-    lighting_power_density: float = 12.13
+    light_setpoint: float = 411.0
+    lighting_power_density: float = 11.03
     heating_efficiency: float = 0.7
     cooling_cop: float = 4.0
     penalty_weight: float = 1.0

@@ -49,22 +49,22 @@ WEEKDAYS_ONLY = False
 #: Sky-diffuse model of the window irradiance (pvlib ``"isotropic"`` or ``"perez"``) and the
 #: factor applied to both components (the calibration's choices, docs/results-facade.md).
 SKY_MODEL = "isotropic"
-SOLAR_SCALE = 0.95
+SOLAR_SCALE = 0.969
 
 #: ASHRAE incidence-angle coefficient ``b0`` of the glazing
 #: (:func:`lookupmpc.weather.glazing_transmitted`): the beam and diffuse irradiance of the
 #: disturbances are weighted by the glazing's transmission relative to normal incidence,
 #: to which the SHGC of eq. 10 and the daylight coefficients of eq. 11 refer; 0 = none.
-IAM_B0 = 0.0
+IAM_B0 = 0.025
 
 # Weekly schedule of people + plug gains [W/m² floor] by hour of day (Figure 16's values are
 # lost): an office occupied on weekdays with a lunch dip, lightly used on Saturday mornings,
-# and 2 W/m² of standby plug load otherwise; its weekday peak (6.0 W/m², the lower bound of
-# the search) is calibrated to the dissertation's figures by
-# `.venv/bin/python benchmarks/calibrate_facade.py` (docs/results-facade.md).
-_WEEKDAY = [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 3.19, 5.19, 6.0, 6.0, 6.0, 4.39, 6.0, 6.0, 6.0,
-            5.19, 4.0, 2.81, 2.39, 2.0, 2.0, 2.0, 2.0]  # fmt: skip
-_SATURDAY = [2.0] * 8 + [3.19, 3.19, 3.19, 3.19, 2.81, 2.81] + [2.0] * 10
+# and 2 W/m² of standby plug load otherwise; its weekday peak (6.75 W/m²) is calibrated to the
+# dissertation's figures by `.venv/bin/python benchmarks/calibrate_facade.py`
+# (docs/results-facade.md).
+_WEEKDAY = [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 3.41, 5.79, 6.75, 6.75, 6.75, 4.84, 6.75, 6.75,
+            6.75, 5.79, 4.38, 2.96, 2.46, 2.0, 2.0, 2.0, 2.0]  # fmt: skip
+_SATURDAY = [2.0] * 8 + [3.41, 3.41, 3.41, 3.41, 2.96, 2.96] + [2.0] * 10
 _SUNDAY = [2] * 24
 
 
