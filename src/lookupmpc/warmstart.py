@@ -66,13 +66,13 @@ __all__ = [
 #: mesh_size_exponent_increment`` (with the default divider 4: ``step / 16``), and the mesh
 #: expansion of :mod:`lookupmpc.optimize.expanding` may take it up to ``step`` where the start
 #: is far from the optimum. On the facade with the kink search (``benchmarks/bench_warmstart.py``
-#: and a sweep of these two constants): 1 level 25.9 evaluations per point at 99.93 % of
-#: points within tolerance, 2 levels 24.4 at 99.93 %, 3 levels 24.7 at 99.93 %; without the
-#: finest-level drop (``WARM_DROP = 0``) 30.1 / 28.5 / 28.9, all at 100 %.
+#: and a sweep of these two constants): 1 level 26.8 evaluations per point, 2 levels 25.2,
+#: 3 levels 25.1, all at 100 % of points within tolerance; without the finest-level drop
+#: (``WARM_DROP = 0``) 31.1 / 29.5 / 29.5, also at 100 %.
 WARM_LEVELS = 2
 #: Finest mesh levels a warm-started point leaves out unless the cutting-plane stall search
 #: follows (its last mesh is ``step / 4**5`` with the defaults, one level coarser than the
-#: cold search's; two levels: 20.1 evaluations per point at 99.44 %).
+#: cold search's; two levels: 20.6 evaluations per point at 99.65 %).
 WARM_DROP = 1
 #: Mesh reductions a warm-started point keeps with the stall search
 #: (:mod:`lookupmpc.optimize.bundle`) and three controls or more: it starts on the cold

@@ -72,9 +72,9 @@ off, so GenOpt's settings stay GenOpt's algorithm):
   from there. It is for thin valleys that run almost, not exactly, along an axis: on the
   calibrated facade (natural ventilation up to its bound while the shading eases by a few
   hundredths, at diffuse-only grid points) the pattern search stops anywhere along the floor
-  at 2.3 % of the points; the kink search takes the cold default from 97.74 % to 99.79 % of
-  points within tolerance for 1.9 more evaluations per point, and the warm-started solve to
-  99.93 % at 24.4 evaluations per point (96.91 % at 23.2 without it, the same warm settings;
+  at 2.3 % of the points; the kink search takes the cold default from 97.67 % to 99.90 % of
+  points within tolerance for 2.0 more evaluations per point, and the warm-started solve to
+  100 % at 25.2 evaluations per point (97.26 % at 25.3 without it, the same warm settings;
   ``benchmarks/bench_warmstart.py``, table below). Gains below
   :data:`~.kink.MIN_GAIN` (1e-6) of the cost are not taken, so nearly flat valleys keep the
   pattern search's point (the chilled-water sub-table is unchanged to the bit);
@@ -88,8 +88,8 @@ off, so GenOpt's settings stay GenOpt's algorithm):
   direction of least model increase (the least-norm point of their convex hull and of the
   active bounds' normal cone, as in gradient sampling); a trial along it either decreases the
   cost (then a line search) or adds one more piece to the model, until a descent is found or
-  none is left. With two controls it reaches 100 % on the facade too, at 130.8 evaluations
-  per point cold and 59.1 warm, which is why two controls get the kink search.
+  none is left. With two controls it reaches 100 % on the facade too, at 133.4 evaluations
+  per point cold and 60.2 warm, which is why two controls get the kink search.
 
 On ``kinked3`` (735 points, 3 controls, steps 0.1 / 0.3 / 0.05) and ``kinked4`` (216 points,
 4 controls, x4's optimum on its bound), within 1e-3 (abs + rel) of the exact optimum, through
@@ -135,24 +135,24 @@ Distinct evaluations per point (all points, the cold ones included), cache on
 ===============================================================  ==========  ========
 settings                                                         within      evals/pt
 ===============================================================  ==========  ========
-facade, default (kink search), cold                              99.79 %     97.9
-facade, default + warm_start (16 cold points 63.1, others 24.1)  99.93 %     24.4
-facade, without the kink search, cold                            97.74 %     96.0
-facade, without the kink search, + warm_start                    96.91 %     23.2
-facade, cutting-plane search forced, cold                        100.0 %     130.8
-facade, cutting-plane search forced, + warm_start                100.0 %     59.1
+facade, default (kink search), cold                              99.90 %     100.3
+facade, default + warm_start (16 cold points 64.2, others 25.0)  100.0 %     25.2
+facade, without the kink search, cold                            97.67 %     98.3
+facade, without the kink search, + warm_start                    97.26 %     25.3
+facade, cutting-plane search forced, cold                        100.0 %     133.4
+facade, cutting-plane search forced, + warm_start                100.0 %     60.2
 kinked3, default, cold                                           100.0 %     387
 kinked3, default + warm_start (16 cold points 312, others 61)    100.0 %     66.3
 clipped3, default, cold                                          60.3 %      879
 clipped3, default + warm_start                                   90.8 %      150
 ===============================================================  ==========  ========
 
-(facade, calibrated defaults of commit 98be850: within the tolerance of
+(facade, calibrated defaults of commit efaf3ad: within the tolerance of
 ``benchmarks/bench_solve.py`` of the 101 x 101 exhaustive optimum; kinked3, clipped3: within
 1e-3 of the exact one.) The issue's target, at most 30 evaluations per point on the facade at
->= 99 % of points within tolerance, is met with the kink search: 24.4 at 99.93 % (2 points
-outside the tolerance). Without it the warm search gave 24.6 at 97.53 % (one level finer than
-cold instead of two): the thin off-axis
+>= 99 % of points within tolerance, is met with the kink search: 25.2 at 100 %. Without it
+the warm search gives 25.3 at 97.26 % (with the calibration of commit 98be850: 24.6 at
+97.53 %, one level finer than cold instead of two): the thin off-axis
 kink valleys above defeat the coordinate, diagonal and rotated polls from a start on the wrong
 side (a warm start three mesh levels finer instead of one: 95.0 %). Before that calibration,
 with the warm start three levels finer, 23.4 at 100 % (88.1 cold at 99.97 %; benchmark at
@@ -166,7 +166,7 @@ neighbours stop in the same valleys). Warm starts stay opt-in because a warm-sta
 result depends on its neighbours, so the table would no longer equal an online MPC at the grid
 nodes (``tests/test_simulate.py`` checks that for the default); and the phases run one after
 the other (13 on the facade), so with many workers the early small phases leave workers idle
-(the benchmark prints the critical path: 2.5 times fewer evaluations than cold with 64
+(the benchmark prints the critical path: 2.3 times fewer evaluations than cold with 64
 workers, 4.0 times with one).
 
 ``OptimizerSettings(poll="coordinate", mesh_size_divider=2)`` is GenOpt's algorithm exactly

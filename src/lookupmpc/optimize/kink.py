@@ -8,10 +8,10 @@ heating and the other into cooling, and a pattern search stops anywhere along th
 the facade case of chapter 4 with natural ventilation between 4 and 89 % where the optimum
 ventilates fully; ``benchmarks/bench_warmstart.py``). The cutting-plane stall search
 (:mod:`lookupmpc.optimize.bundle`) finds the way out but builds its model from
-forward-difference gradients at every point: on the cold facade 130.8 evaluations per point
-against 96.0 for the pattern search alone. This search reads the way out from the complete
-poll that has just failed: 97.9 per point, and 99.79 % of the points within the benchmark's
-tolerance of the exhaustive optimum instead of 97.74 %.
+forward-difference gradients at every point: on the cold facade 133.4 evaluations per point
+against 98.3 for the pattern search alone. This search reads the way out from around the
+complete poll that has just failed: 100.3 per point, and 99.90 % of the points within the
+benchmark's tolerance of the exhaustive optimum instead of 97.67 %.
 
 At a point ``x`` where the coordinate poll failed on mesh step ``h`` (in each control's
 units), the kink passes within one step of ``x``, so the poll's own secants mix the two
@@ -26,7 +26,8 @@ piecewise-linear model is ``d = -g / |g|``, ``g`` the least-norm point of the se
 ``[s_1, s_2]`` (as in gradient sampling, Burke, Lewis & Overton 2005): for the right pairing
 it runs along the kink, descending at rate ``|g|``. (The first steps' secants instead, which
 on the facade point a few hundredths of a radian off the valley, left 14 cold points of 2880
-outside the tolerance against 6, at 0.9 more evaluations per point.) Each candidate costs one
+outside the tolerance against 6, at 0.9 more evaluations per point, with the facade's
+previous calibration.) Each candidate costs one
 evaluation at ``x + h d``; a decrease starts a line search that doubles the step while the
 cost decreases, up to where the ray leaves the box, and the pattern search then restarts
 there on its finest mesh (with mesh expansion, :mod:`lookupmpc.optimize.expanding`), to
@@ -37,7 +38,7 @@ Cost where nothing descends: the ``2 m`` poll values (evaluated again here, sinc
 before keeps no cache across calls), the ``2 m`` one step further and up to ``m (m - 1)``
 candidates per point whose controls all lie two steps or more inside their bounds; points
 with a control on a bound are left to the pattern search (descent along the bound is a
-coordinate direction; a valley that leaves a bound into the box is missed, as at the last 6
+coordinate direction; a valley that leaves a bound into the box is missed, as at the last 3
 cold facade points outside the tolerance, shading on its bound). Points leave the mesh
 of the search: the result is off GenOpt's lattice, like the cutting-plane stall search's.
 

@@ -166,9 +166,9 @@ def stall_search_of(settings: OptimizerSettings, m: int = 3) -> str:
     ``"auto"`` is ``"none"`` for ``poll = "coordinate"`` (GenOpt's algorithm) or one control,
     ``"kink"`` (:mod:`lookupmpc.optimize.kink`) for two controls and ``"bundle"``
     (:mod:`lookupmpc.optimize.bundle`) from three on. With two controls a stall point lies on
-    one kink, and the slopes around the failed poll point along it: facade cold 99.79 % of
-    points within tolerance at 97.9 evaluations per point, against 100 % at 130.8 with the
-    cutting-plane search and 97.74 % at 96.0 without either; from three controls on, crossing
+    one kink, and the slopes around the failed poll point along it: facade cold 99.90 % of
+    points within tolerance at 100.3 evaluations per point, against 100 % at 133.4 with the
+    cutting-plane search and 97.67 % at 98.3 without either; from three controls on, crossing
     kinks leave cones of 1 % of the directions or less, which only the cutting-plane model
     finds (kinked3: 100 % against 22.9 % with the kink search; ``benchmarks/bench_warmstart.py``,
     ``benchmarks/bench_robust.py``).
