@@ -11,7 +11,8 @@ evaluations a slow simulator would see: distinct points per grid point):
 
 The facade (two controls) is also shown with the cutting-plane stall search forced on
 (``stall_search = "bundle"``; the default ``"auto"`` uses it from three controls on, and the
-kink-line search of :mod:`lookupmpc.optimize.kink` for two).
+kink-line search of :mod:`lookupmpc.optimize.kink` for two) and with no stall search
+(``stall_search = "none"``).
 
 Figures: evaluations per point (all points; the coarsest sub-grid, solved cold; the
 others), share within the benchmark tolerance of
@@ -134,12 +135,15 @@ def facade_case() -> None:
     mean = float(np.mean(ex.fun))
     print(f"facade ({n} points, 2 controls), cache on, vs the 101 x 101 exhaustive optimum:")
     bundle = base.replace(optimizer=dataclasses.replace(base.optimizer, stall_search="bundle"))
+    none = base.replace(optimizer=dataclasses.replace(base.optimizer, stall_search="none"))
     counts = {}
     for label, problem in (
         ("cold", base),
         ("warm", with_options(base, warm_start=True)),
         ("cold, stall_search = bundle", bundle),
         ("warm, stall_search = bundle", with_options(bundle, warm_start=True)),
+        ("cold, stall_search = none", none),
+        ("warm, stall_search = none", with_options(none, warm_start=True)),
     ):
         f, nfev, seconds = run(problem)
         report(label, problem, within(f, ex.fun, mean), nfev, seconds)

@@ -74,7 +74,7 @@ off, so GenOpt's settings stay GenOpt's algorithm):
   hundredths, at diffuse-only grid points) the pattern search stops anywhere along the floor
   at 2.3 % of the points; the kink search takes the cold default from 97.67 % to 99.90 % of
   points within tolerance for 2.0 more evaluations per point, and the warm-started solve to
-  100 % at 25.2 evaluations per point (97.26 % at 25.3 without it, the same warm settings;
+  100 % at 25.2 evaluations per point (95.66 % at 23.9 without it, the same warm settings;
   ``benchmarks/bench_warmstart.py``, table below). Gains below
   :data:`~.kink.MIN_GAIN` (1e-6) of the cost are not taken, so nearly flat valleys keep the
   pattern search's point (the chilled-water sub-table is unchanged to the bit);
@@ -138,7 +138,7 @@ settings                                                         within      eva
 facade, default (kink search), cold                              99.90 %     100.3
 facade, default + warm_start (16 cold points 64.2, others 25.0)  100.0 %     25.2
 facade, without the kink search, cold                            97.67 %     98.3
-facade, without the kink search, + warm_start                    97.26 %     25.3
+facade, without the kink search, + warm_start                    95.66 %     23.9
 facade, cutting-plane search forced, cold                        100.0 %     133.4
 facade, cutting-plane search forced, + warm_start                100.0 %     60.2
 kinked3, default, cold                                           100.0 %     387
@@ -151,10 +151,10 @@ clipped3, default + warm_start                                   90.8 %      150
 ``benchmarks/bench_solve.py`` of the 101 x 101 exhaustive optimum; kinked3, clipped3: within
 1e-3 of the exact one.) The issue's target, at most 30 evaluations per point on the facade at
 >= 99 % of points within tolerance, is met with the kink search: 25.2 at 100 %. Without it
-the warm search gives 25.3 at 97.26 % (with the calibration of commit 98be850: 24.6 at
-97.53 %, one level finer than cold instead of two): the thin off-axis
-kink valleys above defeat the coordinate, diagonal and rotated polls from a start on the wrong
-side (a warm start three mesh levels finer instead of one: 95.0 %). Before that calibration,
+the warm search gives 23.9 at 95.66 % (the ``stall_search = "none"`` rows; with the
+calibration of commit 98be850 and the warm start one level finer than cold, 24.6 at 97.53 %):
+the thin off-axis kink valleys above defeat the coordinate, diagonal and rotated polls from a
+start on the wrong side. Before the calibrations of issue 15,
 with the warm start three levels finer, 23.4 at 100 % (88.1 cold at 99.97 %; benchmark at
 commit 8acf6ff); the former scheme, a stride-2 sub-grid with multilinear starts and
 Hooke-Jeeves, gave 42.8 at 99.2 % (benchmark at commit 1b4751f). Tried in development and not
