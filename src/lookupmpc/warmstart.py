@@ -33,14 +33,13 @@ The starting point of each warm-started point travels to
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .optimize._mesh import option_bool
+from .optimize._mesh import finer_levels, option_bool
 from .optimize.base import OptimizerSettings
 from .optimize.multistart import stall_search_of
 
@@ -313,11 +312,10 @@ def warm_settings(settings: OptimizerSettings, m: int) -> OptimizerSettings:
     else:
         skip = min(WARM_LEVELS, max(n_red - 1, 0))
         keep = max(n_red - skip - WARM_DROP, min(n_red, 1))
-    return dataclasses.replace(
+    return finer_levels(
         settings,
-        initial_mesh_size_exponent=settings.initial_mesh_size_exponent
-        + skip * settings.mesh_size_exponent_increment,
-        number_of_step_reduction=keep,
+        skip,
+        keep,
         poll=WARM_POLL,
         stall_search=stall,
         options={**settings.options, "mesh_expansion": True},

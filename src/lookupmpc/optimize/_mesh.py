@@ -11,7 +11,9 @@ exact, bound tests are exact, and the cache keys are exact integers.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -515,3 +517,42 @@ def evaluate_rows(
     if not values.size or (-np.inf < values.min() and values.max() < np.inf):
         return values
     return np.where(np.isfinite(values), values, np.inf)
+
+
+def counted_evaluator(
+    fun: BatchObjective,
+    lower: NDArray[np.float64],
+    upper: NDArray[np.float64],
+    nfev: NDArray[np.int64],
+) -> Callable[[NDArray[np.float64], NDArray[np.intp]], NDArray[np.float64]]:
+    """``evaluate(points (k, m), who (k,))`` for the off-mesh stall searches.
+
+    Clips the points to ``[lower, upper]``, adds one to ``nfev[who]`` per row (a problem may
+    appear in several rows) and returns :func:`evaluate_rows` of them.
+    """
+
+    def evaluate(points: NDArray[np.float64], who: NDArray[np.intp]) -> NDArray[np.float64]:
+        if not who.size:
+            return np.zeros(0)
+        np.add.at(nfev, who, 1)
+        return evaluate_rows(fun, np.clip(points, lower, upper), who)
+
+    return evaluate
+
+
+def finer_levels(
+    settings: OptimizerSettings, skip: int, keep: int, **changes: Any
+) -> OptimizerSettings:
+    """``settings`` on the mesh levels ``skip .. skip + keep`` of its own mesh.
+
+    The search starts ``skip`` levels finer than ``settings`` would
+    (``InitialMeshSizeExponent + skip * MeshSizeExponentIncrement``) and refines ``keep``
+    times; ``changes`` replace other fields (e.g. ``poll``).
+    """
+    return dataclasses.replace(
+        settings,
+        initial_mesh_size_exponent=settings.initial_mesh_size_exponent
+        + skip * settings.mesh_size_exponent_increment,
+        number_of_step_reduction=keep,
+        **changes,
+    )

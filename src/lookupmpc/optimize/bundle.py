@@ -36,7 +36,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from lookupmpc.optimize._mesh import evaluate_rows
+from lookupmpc.optimize._mesh import counted_evaluator
 from lookupmpc.optimize.base import BatchObjective, ControlBounds
 
 __all__ = ["STALL_SEARCHES", "bundle_search", "min_norm_point"]
@@ -216,13 +216,7 @@ def bundle_search(
     h = RADIUS
     delta = RADIUS * DIFF
 
-    def evaluate(points: NDArray[np.float64], who: NDArray[np.intp]) -> NDArray[np.float64]:
-        """Objective at rows ``points`` (k, m) of problems ``who`` (clipped to the box)."""
-        if not who.size:
-            return np.zeros(0)
-        pts = np.clip(points, lower, upper)
-        np.add.at(nfev, who, 1)
-        return evaluate_rows(fun, pts, who)
+    evaluate = counted_evaluator(fun, lower, upper, nfev)  # clipped to the box
 
     def gradients(
         at: NDArray[np.float64], fat: NDArray[np.float64], who: NDArray[np.intp]

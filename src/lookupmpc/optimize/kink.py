@@ -48,13 +48,12 @@ do not depend on the chunks.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
-from lookupmpc.optimize._mesh import Mesh, evaluate_rows
+from lookupmpc.optimize._mesh import Mesh, counted_evaluator, finer_levels
 from lookupmpc.optimize.base import BatchObjective, BatchResult, ControlBounds, OptimizerSettings
 
 __all__ = ["MIN_GAIN", "ROUNDS", "kink_directions", "kink_search"]
@@ -176,29 +175,29 @@ def kink_search(
     upper = np.asarray(bounds.upper, dtype=float)
     mesh = Mesh.from_settings(settings, np.asarray(bounds.step, dtype=float)[:, None])
     h = np.asarray(bounds.step, dtype=float) / mesh.fine_divisor  # the finest mesh step
-    restart = dataclasses.replace(
+    n_red = settings.number_of_step_reduction
+    restart = finer_levels(
         settings,
-        initial_mesh_size_exponent=settings.initial_mesh_size_exponent
-        + max(settings.number_of_step_reduction - 1, 0) * settings.mesh_size_exponent_increment,
-        number_of_step_reduction=min(settings.number_of_step_reduction, 1),
+        max(n_red - 1, 0),
+        min(n_red, 1),
         poll="coordinate",
         options={**settings.options, "mesh_expansion": True},
     )
+    evaluate = counted_evaluator(fun, lower, upper, nfev)
+    offsets = np.concatenate([np.diag(h), -np.diag(h)])  # the poll's steps, (2 m, m)
 
-    def evaluate(points: NDArray[np.float64], who: NDArray[np.intp]) -> NDArray[np.float64]:
-        if not who.size:
-            return np.zeros(0)
-        np.add.at(nfev, who, 1)
-        return evaluate_rows(fun, np.clip(points, lower, upper), who)
+    def searchable(rows: NDArray[np.intp]) -> NDArray[np.intp]:
+        """The problems among ``rows`` two mesh steps or more inside the box."""
+        inside = np.all((x[rows] - 2.0 * h >= lower) & (x[rows] + 2.0 * h <= upper), axis=1)
+        return rows[inside & np.isfinite(f[rows])]
 
-    active = np.flatnonzero(np.isfinite(f) & np.all((x - h > lower) & (x + h < upper), axis=1))
+    active = searchable(np.arange(n))
     for _ in range(rounds):
         if not active.size:
             break
         k = active.size
         xa, fa = x[active], f[active]
         # the failed poll: f one mesh step away along each axis
-        offsets = np.concatenate([np.diag(h), -np.diag(h)])  # (2 m, m)
         rows = (xa[:, None, :] + offsets[None]).reshape(k * 2 * m, m)
         values = evaluate(rows, np.repeat(active, 2 * m)).reshape(k, 2 * m)
         # a coordinate step that descends (the search stopped elsewhere): no kink here
@@ -273,6 +272,5 @@ def kink_search(
         x[who[keep]] = x_new[keep]
         f[who[keep]] = fb[keep]
         # the next round where the point moved and is still inside the box
-        nxt = who[keep]
-        active = nxt[np.all((x[nxt] - 2.0 * h >= lower) & (x[nxt] + 2.0 * h <= upper), axis=1)]
+        active = searchable(who[keep])
     return x, f, nfev
