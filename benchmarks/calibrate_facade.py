@@ -25,6 +25,8 @@ Usage::
     .venv/bin/python benchmarks/calibrate_facade.py                  # full calibration
     .venv/bin/python benchmarks/calibrate_facade.py --evaluate       # figures of the defaults
     .venv/bin/python benchmarks/calibrate_facade.py --sensitivity    # one-at-a-time table
+    .venv/bin/python benchmarks/calibrate_facade.py --structural     # set-up choices, one at a time
+    .venv/bin/python benchmarks/calibrate_facade.py --objective feasibility ...  # the goal itself
 """
 
 from __future__ import annotations
@@ -105,6 +107,11 @@ class Setting:
     sky_model: str = "isotropic"
     weekdays_only: bool = False
     start_weekday: int | None = None
+    #: Ground reflectance of the window's ground-reflected diffuse irradiance. [-]
+    albedo: float = 0.2
+    #: Hours by which the weather is applied late (1: each TMY record, an average over the
+    #: hour *ending* at its stamp, applied to the hour *starting* there). [h]
+    weather_lag: int = 0
 
     def model_parameters(self) -> dict[str, float]:
         """The :class:`FacadeParameters` overrides of this setting."""
@@ -120,8 +127,8 @@ class Setting:
         return out
 
 
-_WEATHER: dict[str, pd.DataFrame] = {}
-_SOLAR: dict[str, pd.DataFrame] = {}
+_WEATHER: dict[tuple[str, float], pd.DataFrame] = {}
+_SOLAR: dict[tuple[str, float], pd.DataFrame] = {}
 
 
 def gains_schedule(
@@ -136,20 +143,25 @@ def gains_schedule(
 
 def disturbances(setting: Setting) -> pd.DataFrame:
     """Hourly disturbances of the setting (San Francisco TMY3)."""
-    if setting.sky_model not in _WEATHER:
+    key = (setting.sky_model, float(setting.albedo))
+    if key not in _WEATHER:
         weather = read_epw("san_francisco")
-        frame = facade_disturbances(weather, model=setting.sky_model)
-        _WEATHER[setting.sky_model] = frame[["temp_air", "direct_solar", "diffuse_solar"]]
-        _SOLAR[setting.sky_model] = solar_on_surface(weather, 90.0, 180.0, model=setting.sky_model)
-    frame = _WEATHER[setting.sky_model].copy()
+        sky, albedo = key
+        frame = facade_disturbances(weather, model=sky, albedo=albedo)
+        _WEATHER[key] = frame[["temp_air", "direct_solar", "diffuse_solar"]]
+        _SOLAR[key] = solar_on_surface(weather, 90.0, 180.0, albedo=albedo, model=sky)
+    frame = _WEATHER[key].copy()
     b0 = float(setting.values.get("iam_b0", 0.0))
     if b0 > 0.0:
-        direct, diffuse = glazing_transmitted(_SOLAR[setting.sky_model], b0)
+        direct, diffuse = glazing_transmitted(_SOLAR[key], b0)
         frame["direct_solar"] = direct
         frame["diffuse_solar"] = diffuse
     scale = float(setting.values.get("solar_scale", 1.0))
     frame["direct_solar"] *= scale
     frame["diffuse_solar"] *= scale
+    if setting.weather_lag:
+        columns = ["temp_air", "direct_solar", "diffuse_solar"]
+        frame[columns] = np.roll(frame[columns].to_numpy(), setting.weather_lag, axis=0)
     index = pd.DatetimeIndex(frame.index)
     if "gains_peak" in setting.values:
         frame["internal_gains"] = gains_schedule(
@@ -254,6 +266,40 @@ def loss(fig: Mapping[str, float]) -> float:
     return float(total) if np.isfinite(total) else float("inf")
 
 
+#: :func:`feasibility_loss`: the margin kept under the 5-point goal and the period order's
+#: margin [percentage points], the weight of their violations and of the plain squared errors.
+FEASIBLE_BAND, ORDER_MARGIN, FEASIBLE_WEIGHT, FEASIBLE_SSE_WEIGHT = 4.5, 0.5, 100.0, 0.02
+
+
+def feasibility_loss(fig: Mapping[str, float]) -> float:
+    """The issue's goal itself as the objective: zero-ish iff every figure and the order pass.
+
+    Each figure more than :data:`FEASIBLE_BAND` points from its target (the weights of
+    :data:`TARGETS` are ignored: the goal is the same 5 points for each) adds
+    ``FEASIBLE_WEIGHT`` times its squared excess; March >= December + :data:`ORDER_MARGIN` and
+    December >= June + the margin (lookup and MPC) add the same weight times the squared
+    shortfall. A small ``FEASIBLE_SSE_WEIGHT`` times the squared errors breaks ties, so that a
+    feasible point still moves toward the published figures. Where :func:`loss` trades a
+    figure's error against all the others, this objective asks only whether all of them can
+    be inside the band at once.
+    """
+    total = 0.0
+    for name, (target, _) in TARGETS.items():
+        if name in fig:
+            error = abs(fig[name] - target)
+            total += FEASIBLE_WEIGHT * max(error - FEASIBLE_BAND, 0.0) ** 2
+            total += FEASIBLE_SSE_WEIGHT * error**2
+    for who in ("lookup", "mpc"):
+        for high, low in (("mar", "dec"), ("dec", "jun")):
+            short = fig[f"{who}_{low}"] - fig[f"{who}_{high}"] + ORDER_MARGIN
+            total += FEASIBLE_WEIGHT * max(short, 0.0) ** 2
+    return float(total) if np.isfinite(total) else float("inf")
+
+
+#: The objectives of ``--objective``.
+OBJECTIVES = {"sse": loss, "feasibility": feasibility_loss}
+
+
 def calibrate(
     start: Mapping[str, float],
     names: list[str],
@@ -266,12 +312,14 @@ def calibrate(
     checkpoint: str = "",
     start_weekday: int | None = None,
     step: float = 0.2,
+    objective: Any = loss,
 ) -> tuple[dict[str, float], float, int]:
     """GPS Hooke-Jeeves over the normalized parameters ``names`` (each in [0, 1]).
 
     Returns the best values (all of ``start`` with ``names`` replaced), the loss and the
     number of objective evaluations. With ``checkpoint``, the best values so far are written
-    there (JSON, the format of ``--out``) at every improvement.
+    there (JSON, the format of ``--out``) at every improvement. ``objective`` maps the
+    figures to the value minimized (:func:`loss` or :func:`feasibility_loss`).
     """
     lo = np.array([RANGES[n][0] for n in names])
     hi = np.array([RANGES[n][1] for n in names])
@@ -288,7 +336,7 @@ def calibrate(
         for r, z in enumerate(x):
             try:
                 setting = Setting(values_of(z), sky_model, weekdays_only, start_weekday)
-                f = loss(figures(setting, grid_spacing=grid_spacing))
+                f = objective(figures(setting, grid_spacing=grid_spacing))
             except (ValueError, FloatingPointError):
                 f = float("inf")
             out[r] = f
@@ -415,7 +463,7 @@ def print_figures(fig: Mapping[str, float]) -> None:
             print(f"{name:16s}{fig[name]:9.1f}{target:9.1f}{fig[name] - target:8.1f}")
     extra = [k for k in fig if k not in TARGETS]
     print("also: " + ", ".join(f"{k} {fig[k]:.1f}" for k in extra))
-    print(f"loss {loss(fig):.2f}")
+    print(f"loss {loss(fig):.2f}, feasibility_loss {feasibility_loss(fig):.2f}")
 
 
 def sensitivity(setting: Setting, rel: float = 0.2) -> pd.DataFrame:
@@ -460,6 +508,50 @@ def sensitivity(setting: Setting, rel: float = 0.2) -> pd.DataFrame:
             rows[f"schedule starts on weekday {'calendar' if day is None else day}"] = {
                 k: f[k] for k in keys
             }
+    return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def structural_variants(setting: Setting) -> pd.DataFrame:
+    """Choices of the set-up that are not parameters of equations 8-19, one at a time.
+
+    The ground reflectance of the window's diffuse irradiance (0: sky diffuse only), the
+    other sky-diffuse models of pvlib, the weather applied one hour late or early (a reader
+    that takes the TMY records' hour-ending stamps as the hour's start, or the reverse), and
+    the penalty weight ``M`` of eq. 18 in the table and the MPC model (the plant keeps
+    ``M = 0``). Table 4 is left out; ``loss`` and ``feasibility`` are therefore without its
+    terms.
+    """
+    keys = [
+        "baseline_year",
+        "lookup_year",
+        "lookup_mar",
+        "mpc_mar",
+        "lookup_jun",
+        "mpc_jun",
+        "lookup_dec",
+        "mpc_dec",
+        "lookup_six",
+        "mpc_six",
+        "captured_jun",
+    ]
+    variants: dict[str, Setting] = {"(calibrated)": setting}
+    for albedo in (0.0, 0.1, 0.35):
+        variants[f"albedo {albedo:g}"] = dataclasses.replace(setting, albedo=albedo)
+    for sky in ("haydavies", "reindl", "klucher", "perez"):
+        variants[f"sky {sky}"] = dataclasses.replace(setting, sky_model=sky)
+    for lag in (1, -1):
+        variants[f"weather {lag:+d} h late"] = dataclasses.replace(setting, weather_lag=lag)
+    for weight in (0.01, 100.0):
+        values = {**setting.values, "penalty_weight": weight}
+        variants[f"M = {weight:g} W/(m² lx)"] = dataclasses.replace(setting, values=values)
+    rows = {}
+    for name, variant in variants.items():
+        f = figures(variant, grid_spacing=False)
+        rows[name] = {
+            **{k: f[k] for k in keys},
+            "loss": loss(f),
+            "feasibility": feasibility_loss(f),
+        }
     return pd.DataFrame.from_dict(rows, orient="index")
 
 
@@ -549,6 +641,11 @@ def main() -> None:
     parser.add_argument("--sensitivity", action="store_true", help="one-at-a-time table")
     parser.add_argument("--stats", action="store_true", help="optimum and clipping statistics")
     parser.add_argument("--periods", action="store_true", help="end uses per MPC period")
+    parser.add_argument(
+        "--structural",
+        action="store_true",
+        help="one-at-a-time table of set-up choices: albedo, sky model, weather lag, M",
+    )
     parser.add_argument("--only", default="", help="e.g. 'perez,weekdays' or 'isotropic,all'")
     parser.add_argument("--max-evaluations", type=int, default=400)
     parser.add_argument("--reductions", type=int, default=3)
@@ -563,6 +660,13 @@ def main() -> None:
         "--samples", type=int, default=0, help="Latin-hypercube prescreen of N points (multi-start)"
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of --samples")
+    parser.add_argument(
+        "--objective",
+        choices=sorted(OBJECTIVES),
+        default="sse",
+        help="what the local search minimizes: 'sse' (loss(), the default) or 'feasibility'"
+        " (only the excess beyond 4.5 points and the period order, feasibility_loss())",
+    )
     parser.add_argument(
         "--start-weekday",
         default="",
@@ -613,6 +717,10 @@ def main() -> None:
         pd.set_option("display.width", 200)
         print(period_breakdown(setting).round(3).to_string())
         return
+    if args.structural:
+        pd.set_option("display.width", 250)
+        print(structural_variants(setting).round(1).to_string())
+        return
     if args.sensitivity:
         pd.set_option("display.width", 200)
         print(sensitivity(setting).round(1).to_string())
@@ -658,10 +766,13 @@ def main() -> None:
             checkpoint=f"{args.out}.best" if args.out else "",
             start_weekday=setting.start_weekday,
             step=args.step,
+            objective=OBJECTIVES[args.objective],
         )
         fig = figures(Setting(values, sky, weekdays, setting.start_weekday))
         print(json.dumps({k: round(v, 4) for k, v in values.items()}))
         print_figures(fig)
+        if args.objective != "sse":
+            print(f"{args.objective} {OBJECTIVES[args.objective](fig):.2f}")
         print(f"({n} evaluations, {time.perf_counter() - t0:.0f} s)\n", flush=True)
         results.append(
             {
