@@ -27,6 +27,7 @@ Usage::
     .venv/bin/python benchmarks/calibrate_facade.py --sensitivity    # one-at-a-time table
     .venv/bin/python benchmarks/calibrate_facade.py --structural     # set-up choices, one at a time
     .venv/bin/python benchmarks/calibrate_facade.py --objective feasibility ...  # the goal itself
+    .venv/bin/python benchmarks/calibrate_facade.py --summarize s.json  # a screen's period order
 """
 
 from __future__ import annotations
@@ -517,7 +518,8 @@ def structural_variants(setting: Setting) -> pd.DataFrame:
     The ground reflectance of the window's diffuse irradiance (0: sky diffuse only), the
     other sky-diffuse models of pvlib, the weather applied one hour late or early (a reader
     that takes the TMY records' hour-ending stamps as the hour's start, or the reverse), and
-    the penalty weight ``M`` of eq. 18 in the table and the MPC model (the plant keeps
+    the share of the lighting power that heats the zone (``lighting_heat_fraction``, eq. 13)
+    and the penalty weight ``M`` of eq. 18 in the table and the MPC model (the plant keeps
     ``M = 0``). Table 4 is left out; ``loss`` and ``feasibility`` are therefore without its
     terms.
     """
@@ -541,6 +543,11 @@ def structural_variants(setting: Setting) -> pd.DataFrame:
         variants[f"sky {sky}"] = dataclasses.replace(setting, sky_model=sky)
     for lag in (1, -1):
         variants[f"weather {lag:+d} h late"] = dataclasses.replace(setting, weather_lag=lag)
+    for share in (0.8, 0.6):
+        values = {**setting.values, "lighting_heat_fraction": share}
+        variants[f"lighting heat to the zone {share:.0%}"] = dataclasses.replace(
+            setting, values=values
+        )
     for weight in (0.01, 100.0):
         values = {**setting.values, "penalty_weight": weight}
         variants[f"M = {weight:g} W/(m² lx)"] = dataclasses.replace(setting, values=values)
@@ -553,6 +560,57 @@ def structural_variants(setting: Setting) -> pd.DataFrame:
             "feasibility": feasibility_loss(f),
         }
     return pd.DataFrame.from_dict(rows, orient="index")
+
+
+def screen_summary(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """How often a screen's samples reach the period order, and at what cost in June.
+
+    ``records`` are those of ``--samples`` (each with its ``figures``). Returns the number
+    of samples with figures, the shares with March >= December for the lookup table, for MPC
+    and for both, how many of those also keep June's MPC savings within 5 points of the
+    published 26.6 %, the best March lookup savings among them, the most figures within 5
+    points of any sample and of the ordered ones (of the targets every sample has: 10
+    without Table 4), and per 4-point band of MPC's March - December difference the lowest
+    June MPC savings of its samples.
+    """
+    figs = [r["figures"] for r in records if r.get("figures")]
+    fig = {k: np.array([f[k] for f in figs]) for k in ("lookup_mar", "lookup_dec", "mpc_mar")}
+    fig.update({k: np.array([f[k] for f in figs]) for k in ("mpc_dec", "mpc_jun", "lookup_jun")})
+    gap_lookup = fig["lookup_mar"] - fig["lookup_dec"]
+    gap_mpc = fig["mpc_mar"] - fig["mpc_dec"]
+    ordered = (gap_lookup >= 0) & (gap_mpc >= 0)
+    june_ok = np.abs(fig["mpc_jun"] - TARGETS["mpc_jun"][0]) <= 5.0
+    both = ordered & june_ok
+    names = [n for n in TARGETS if all(n in f for f in figs)]
+    within = np.array([[abs(f[n] - TARGETS[n][0]) <= 5.0 for n in names] for f in figs])
+    count = within.sum(axis=1)
+    bands = {}
+    for low in range(-20, 24, 4):
+        band = (gap_mpc >= low) & (gap_mpc < low + 4)
+        if band.any():
+            bands[f"[{low}, {low + 4})"] = {
+                "samples": int(band.sum()),
+                "lowest June MPC savings": round(float(fig["mpc_jun"][band].min()), 1),
+            }
+    return {
+        "samples": len(figs),
+        "March >= December, lookup": round(float(np.mean(gap_lookup >= 0)), 3),
+        "March >= December, MPC": round(float(np.mean(gap_mpc >= 0)), 3),
+        "March >= December, both": round(float(np.mean(ordered)), 3),
+        "ordered, lowest June MPC savings": round(float(fig["mpc_jun"][ordered].min()), 1)
+        if ordered.any()
+        else None,
+        "ordered and June MPC within 5 points": int(both.sum()),
+        "their best March lookup savings": round(float(fig["lookup_mar"][both].max()), 1)
+        if both.any()
+        else None,
+        "figures compared": len(names),
+        "most figures within 5 points, any sample": int(count.max()),
+        "most figures within 5 points, ordered samples": int(count[ordered].max())
+        if ordered.any()
+        else None,
+        "lowest June MPC savings by MPC March - December band [points]": bands,
+    }
 
 
 def period_breakdown(setting: Setting) -> pd.DataFrame:
@@ -642,6 +700,9 @@ def main() -> None:
     parser.add_argument("--stats", action="store_true", help="optimum and clipping statistics")
     parser.add_argument("--periods", action="store_true", help="end uses per MPC period")
     parser.add_argument(
+        "--summarize", default="", help="a --samples output: how often the order is reached"
+    )
+    parser.add_argument(
         "--structural",
         action="store_true",
         help="one-at-a-time table of set-up choices: albedo, sky model, weather lag, M",
@@ -716,6 +777,10 @@ def main() -> None:
     if args.periods:
         pd.set_option("display.width", 200)
         print(period_breakdown(setting).round(3).to_string())
+        return
+    if args.summarize:
+        with open(args.summarize) as fh:
+            print(json.dumps(screen_summary(json.load(fh)), indent=1))
         return
     if args.structural:
         pd.set_option("display.width", 250)

@@ -77,8 +77,13 @@ class FacadeParameters:
     light_setpoint : float
         Illuminance setpoint of the dimmable lights (calibrated, 300-750). [lx]
     lighting_power_density : float
-        Lighting electric power at full output; all of it becomes heat in the zone
-        (``Q_lightGainMax`` of eq. 13; calibrated, 5-16). [W/m² floor]
+        Lighting electric power at full output (calibrated, 5-16). [W/m² floor]
+    lighting_heat_fraction : float
+        Share of the lighting power that becomes heat in the zone: ``Q_lightGainMax`` of
+        eq. 13 is ``lighting_heat_fraction * lighting_power_density``. Eqs. 13 and 17 have
+        separate parameters in the lost Table 1; 1 (the default) ties them, lower values
+        stand for luminaires vented to a return-air plenum (0.6-0.8 is common). Not
+        calibrated: ``benchmarks/calibrate_facade.py --structural`` shows its effect. [-]
     heating_efficiency : float
         Heating system efficiency ``mu_heating``, an older gas furnace (calibrated,
         0.70-0.95; at the lower bound). [-]
@@ -107,6 +112,7 @@ class FacadeParameters:
     beta_diffuse: float = 1.02
     light_setpoint: float = 411.0
     lighting_power_density: float = 11.03
+    lighting_heat_fraction: float = 1.0
     heating_efficiency: float = 0.7
     cooling_cop: float = 4.0
     penalty_weight: float = 1.0
@@ -180,7 +186,8 @@ def facade_model(
     daylight = (p.beta_direct * q_dir + p.beta_diffuse * q_dif) * transmitted  # eq. 11 [lx]
     artificial = np.maximum(p.light_setpoint - daylight, 0.0)  # eq. 12 [lx]
     light_fraction = artificial / p.light_setpoint
-    q_internal = (light_fraction * p.lighting_power_density + gains) * p.floor_area  # eq. 13 [W]
+    q_light = light_fraction * p.lighting_heat_fraction * p.lighting_power_density
+    q_internal = (q_light + gains) * p.floor_area  # eq. 13 [W]
     load = (q_conduction + q_infil + q_solar + q_internal) / p.floor_area  # eq. 14 [W/m²]
     heating = -np.minimum(load, 0.0) / p.heating_efficiency  # eq. 15
     cooling = np.maximum(load, 0.0) / p.cooling_cop  # eq. 16
