@@ -1,15 +1,20 @@
-"""Hourly weather from EnergyPlus weather (EPW) files, and solar irradiance on a surface.
+"""Hourly weather from EPW, TMY2 and TMY3 files, and solar irradiance on a surface.
 
 The closed-loop simulations of the lookup-table controllers are driven by a typical
-meteorological year (TMY). This module reads EPW files (plain or gzip-compressed) into a
-:class:`Weather` object with a clean, monotonic, time-zone aware hourly index, and turns the
-horizontal irradiance of the file into beam and diffuse irradiance on a tilted surface, e.g. a
-vertical south-facing window (``surface_tilt=90``, ``surface_azimuth=180``).
+meteorological year (TMY). This module reads EnergyPlus weather files (EPW, plain or
+gzip-compressed; :func:`read_epw`), NREL TMY2 files (``.tm2``, the format of the TRNSYS-era
+studies, e.g. the San Francisco TMY of the dissertation's chapter 4; :func:`read_tmy2`) and NREL
+TMY3 CSV files (:func:`read_tmy3`) into the same :class:`Weather` object, with a clean,
+monotonic, time-zone aware hourly index; :func:`read_weather` picks the reader from the file
+name. The horizontal irradiance of the file is turned into beam and diffuse irradiance on a
+tilted surface, e.g. a vertical south-facing window (``surface_tilt=90``,
+``surface_azimuth=180``).
 
 Time convention
 ---------------
 An EPW record with ``hour = h`` (1-24) holds the values for the hour *ending* at ``h:00`` local
-standard time, i.e. the interval ``[h-1, h)``. Irradiance values are energy totals over that
+standard time, i.e. the interval ``[h-1, h)``; TMY2 and TMY3 records are stamped the same way
+(hour 1 = 00:00-01:00, hour 24 = 23:00-24:00). Irradiance values are energy totals over that
 interval [Wh/m²], read here as mean power [W/m²]. This module labels every record by the
 **start** of its interval ("hour-beginning"): EPW hour 1 of 1 January becomes ``00:00`` and
 EPW hour 24 of 31 December becomes ``23:00`` of 31 December, so the "hour 24" of a day never
@@ -27,9 +32,12 @@ Missing values
 --------------
 EPW marks missing values with codes of nines (99.9 for temperatures, 999 for relative humidity,
 wind and wind direction, 9999 for irradiance, 999999 for pressure, ...; see
-:data:`MISSING_CODES`). Any value at or above its field's code is replaced by NaN; gaps of at
-most ``max_gap`` consecutive hours that lie between two valid values are filled by linear
-interpolation in time. Longer gaps and gaps at the start or end of the file stay NaN.
+:data:`MISSING_CODES`). TMY2 fills a missing field with nines over its whole width (e.g. 9999
+for the four-digit dry-bulb field, 999 for relative humidity), TMY3 writes -9900. Any such
+value is replaced by NaN; gaps of at most ``max_gap`` consecutive hours that lie between two
+valid values are filled by linear interpolation in time. Longer gaps and gaps at the start or
+end of the file stay NaN. A column the format does not have (horizontal infrared in TMY2 and
+TMY3) is NaN throughout.
 
 The solar functions need the optional dependency pvlib (``pip install lookupmpc[weather]``).
 """
@@ -62,6 +70,9 @@ __all__ = [
     "facade_disturbances",
     "glazing_transmitted",
     "read_epw",
+    "read_tmy2",
+    "read_tmy3",
+    "read_weather",
     "solar_on_surface",
     "sun_position",
 ]
@@ -100,10 +111,54 @@ _IRRADIANCE_MODELS: Final[tuple[str, ...]] = (
 )
 _HALF_HOUR: Final[pd.Timedelta] = pd.Timedelta(minutes=30)
 
+#: TMY2 fields (pvlib.iotools.read_tmy2 names) of the :data:`WEATHER_COLUMNS`: column, factor
+#: to this module's unit, and the missing-value code on the raw field (a value >= it is missing;
+#: nines over the field width, TMY2 manual table 3-2). TMY2 has no horizontal infrared.
+_TMY2_FIELDS: Final[dict[str, tuple[str, float, float]]] = {
+    "temp_air": ("DryBulb", 0.1, 9999.0),  # [0.1 °C] -> [°C]
+    "temp_dew": ("DewPoint", 0.1, 9999.0),  # [0.1 °C] -> [°C]
+    "relative_humidity": ("RHum", 1.0, 999.0),  # [%]
+    "atmospheric_pressure": ("Pressure", 100.0, 9999.0),  # [mbar] -> [Pa]
+    "ghi": ("GHI", 1.0, 9999.0),  # [Wh/m² in the hour] = mean [W/m²]
+    "dni": ("DNI", 1.0, 9999.0),
+    "dhi": ("DHI", 1.0, 9999.0),
+    "wind_direction": ("Wdir", 1.0, 999.0),  # [°]
+    "wind_speed": ("Wspd", 0.1, 9999.0),  # [0.1 m/s] -> [m/s]
+    "total_sky_cover": ("TotCld", 1.0, 99.0),  # [tenths]
+    "opaque_sky_cover": ("OpqCld", 1.0, 99.0),  # [tenths]
+}
+
+#: TMY3 fields (pvlib.iotools.read_tmy3 names, ``map_variables=True``) of the
+#: :data:`WEATHER_COLUMNS`, and the factor to this module's unit. TMY3 has no horizontal
+#: infrared.
+_TMY3_FIELDS: Final[dict[str, tuple[str, float]]] = {
+    "temp_air": ("temp_air", 1.0),  # [°C]
+    "temp_dew": ("temp_dew", 1.0),  # [°C]
+    "relative_humidity": ("relative_humidity", 1.0),  # [%]
+    "atmospheric_pressure": ("pressure", 100.0),  # [mbar] -> [Pa]
+    "ghi": ("ghi", 1.0),  # [Wh/m² in the hour] = mean [W/m²]
+    "dni": ("dni", 1.0),
+    "dhi": ("dhi", 1.0),
+    "wind_direction": ("wind_direction", 1.0),  # [°]
+    "wind_speed": ("wind_speed", 1.0),  # [m/s]
+    "total_sky_cover": ("TotCld (tenths)", 1.0),  # [tenths]
+    "opaque_sky_cover": ("OpqCld (tenths)", 1.0),  # [tenths]
+}
+#: TMY3 missing-value code: a value <= it is missing.
+_TMY3_MISSING: Final[float] = -9900.0
+
+#: File-name endings :func:`read_weather` accepts (lower case) and the reader they go to.
+_WEATHER_SUFFIXES: Final[tuple[tuple[str, str], ...]] = (
+    (".epw", "EPW"),
+    (".epw.gz", "EPW, gzip-compressed"),
+    (".tm2", "TMY2"),
+    (".csv", "TMY3"),
+)
+
 
 @dataclass(frozen=True)
 class Location:
-    """Site metadata from the ``LOCATION`` line of an EPW file.
+    """Site metadata from the header of a weather file (EPW ``LOCATION`` line, TMY2/TMY3 header).
 
     Attributes
     ----------
@@ -120,11 +175,11 @@ class Location:
     state : str
         State, province or region ("" when absent).
     country : str
-        Country code.
+        Country code ("" for TMY2/TMY3, whose header has none).
     station_id : str
-        WMO station number.
+        WMO station number (EPW), WBAN number (TMY2) or USAF number (TMY3).
     data_type : str
-        Source of the data, e.g. "TMY3".
+        Source of the data, e.g. "TMY3" (EPW header), "TMY2" or "TMY3" (TMY readers).
     """
 
     name: str
@@ -232,14 +287,7 @@ def read_epw(
     ImportError
         If pvlib is not installed.
     """
-    if isinstance(year, bool) or not isinstance(year, int | np.integer):
-        raise TypeError(f"year must be an int, got {type(year).__name__} {year!r}")
-    if not 1 <= int(year) <= 9999:
-        raise ValueError(f"year must be in 1..9999, got {year!r}")
-    if isinstance(max_gap, bool) or not isinstance(max_gap, int | np.integer):
-        raise TypeError(f"max_gap must be an int [h], got {type(max_gap).__name__} {max_gap!r}")
-    if max_gap < 0:
-        raise ValueError(f"max_gap must be >= 0 [h], got {max_gap!r}")
+    year, max_gap = _check_year_and_gap(year, max_gap)
     pvlib = _require_pvlib("reading EPW files")
 
     with _open_epw(path_or_name) as handle:
@@ -256,25 +304,270 @@ def read_epw(
         station_id=str(meta.get("WMO_code", "")).strip(),
         data_type=str(meta.get("data_type", "")).strip(),
     )
-    index = _hour_beginning_index(raw, int(year), location.tz)
-
-    data = pd.DataFrame(
-        {name: raw[name].to_numpy(dtype=float) for name in WEATHER_COLUMNS}, index=index
-    )
-    source_year = pd.Series(raw["year"].to_numpy(dtype=int), index=index, name="source_year")
-    order = np.argsort(index.asi8, kind="stable")
-    data = data.iloc[order]
-    source_year = source_year.iloc[order]
-    data.index = pd.DatetimeIndex(data.index, freq="infer")
-    source_year.index = data.index
-
+    values = {}
     for name, code in MISSING_CODES.items():
-        column = data[name]
-        data[name] = column.where(column < code)
-    missing = data.isna()
-    data = _fill_short_gaps(data, int(max_gap))
-    filled = missing & data.notna()
-    return Weather(data=data, location=location, source_year=source_year, filled=filled)
+        column = raw[name].to_numpy(dtype=float)
+        with np.errstate(invalid="ignore"):
+            values[name] = np.where(column < code, column, np.nan)
+    return _assemble(
+        raw[["month", "day", "hour"]],
+        values,
+        raw["year"].to_numpy(dtype=int),
+        location,
+        year,
+        max_gap,
+        kind="EPW",
+    )
+
+
+def read_tmy2(
+    path: str | os.PathLike[str],
+    year: int = 2021,
+    max_gap: int = 6,
+) -> Weather:
+    """Read an NREL TMY2 weather file (``.tm2``).
+
+    TMY2 is the 1961-1990 NSRDB typical meteorological year (Marion and Urban, *User's Manual
+    for TMY2s*, NREL 1995) that TRNSYS-era studies used, e.g. ``23234.tm2`` for San Francisco
+    (the "TMY data for San Francisco" of the dissertation's chapter 4). The file is parsed by
+    :func:`pvlib.iotools.read_tmy2`; this function converts units, marks missing values and
+    applies the time convention of the module (see the module documentation), so the result is
+    interchangeable with :func:`read_epw`'s.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Path to the ``.tm2`` file (plain text; the name's case does not matter).
+    year : int, default 2021
+        Calendar year onto which all records are re-labelled. [-]
+    max_gap : int, default 6
+        Longest run of consecutive missing values that is filled by linear interpolation; longer
+        gaps stay NaN. 0 disables filling. [h]
+
+    Returns
+    -------
+    Weather
+        Hourly data indexed by the start of each hour in local standard time, with the columns
+        of :data:`WEATHER_COLUMNS`. Units are converted from the file's: dry-bulb and dew-point
+        temperature from [0.1 °C] to [°C], wind speed from [0.1 m/s] to [m/s], pressure from
+        [mbar] to [Pa]; irradiance [Wh/m² in the hour] is read as mean power [W/m²]. TMY2 has
+        no horizontal infrared radiation: ``ghi_infrared`` is NaN throughout (and never
+        filled). ``source_year`` is the four-digit year of every record (the file's two-digit
+        year + 1900). ``location`` comes from the header: city (underscores as spaces),
+        state, WBAN number as ``station_id``, latitude, longitude, elevation and time zone;
+        ``data_type`` is ``"TMY2"``.
+
+    Raises
+    ------
+    ValueError
+        For an invalid ``year``/``max_gap``, a file pvlib cannot parse, duplicate hours, or a
+        leap-day mismatch between the file and ``year``.
+    TypeError
+        For arguments of the wrong type.
+    FileNotFoundError
+        If the path does not exist.
+    ImportError
+        If pvlib is not installed.
+
+    Notes
+    -----
+    pvlib stamps the records with the year of the *first* record and ``hour - 1``; this
+    function ignores that index and builds its own from the month, day and hour fields.
+    """
+    year, max_gap = _check_year_and_gap(year, max_gap)
+    file = _existing_file(path, "TMY2")
+    pvlib = _require_pvlib("reading TMY2 files")
+    try:
+        raw, meta = pvlib.iotools.read_tmy2(str(file))
+    except (ValueError, IndexError, NameError) as exc:
+        # NameError: pvlib's parser leaves its row list unbound for a file without records.
+        raise ValueError(f"cannot read TMY2 file {os.fspath(path)!r}: {exc}") from exc
+
+    location = Location(
+        name=str(meta["City"]).strip().replace("_", " "),
+        latitude=float(meta["latitude"]),
+        longitude=float(meta["longitude"]),
+        altitude=float(meta["altitude"]),
+        tz_offset=float(meta["TZ"]),
+        state=str(meta.get("State", "")).strip(),
+        station_id=str(meta.get("WBAN", "")).strip(),
+        data_type="TMY2",
+    )
+    values = {}
+    for name in WEATHER_COLUMNS:
+        if name not in _TMY2_FIELDS:
+            values[name] = np.full(len(raw), np.nan)
+            continue
+        column, factor, code = _TMY2_FIELDS[name]
+        field = raw[column].to_numpy(dtype=float)
+        with np.errstate(invalid="ignore"):
+            values[name] = np.where(field < code, field * factor, np.nan)
+    return _assemble(
+        raw[["month", "day", "hour"]],
+        values,
+        1900 + raw["year"].to_numpy(dtype=int),
+        location,
+        year,
+        max_gap,
+        kind="TMY2",
+    )
+
+
+def read_tmy3(
+    path: str | os.PathLike[str],
+    year: int = 2021,
+    max_gap: int = 6,
+) -> Weather:
+    """Read an NREL TMY3 weather file (CSV).
+
+    TMY3 is the 1991-2005 NSRDB typical meteorological year (Wilcox and Marion, *Users Manual
+    for TMY3 Data Sets*, NREL/TP-581-43156, 2008), e.g. ``724940TYA.CSV`` for San Francisco.
+    The file is parsed by :func:`pvlib.iotools.read_tmy3`; this function converts units, marks
+    missing values and applies the time convention of the module (see the module
+    documentation), so the result is interchangeable with :func:`read_epw`'s.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Path to the TMY3 ``.csv`` file (UTF-8 with or without byte-order mark, or Latin-1).
+    year : int, default 2021
+        Calendar year onto which all records are re-labelled. Must be a leap year exactly when
+        the file has 29 February (NREL's TMY3 files have none). [-]
+    max_gap : int, default 6
+        Longest run of consecutive missing values that is filled by linear interpolation; longer
+        gaps stay NaN. 0 disables filling. [h]
+
+    Returns
+    -------
+    Weather
+        Hourly data indexed by the start of each hour in local standard time, with the columns
+        of :data:`WEATHER_COLUMNS`. Pressure is converted from [mbar] to [Pa]; the other
+        fields are already in this module's units; irradiance [Wh/m² in the hour] is read as
+        mean power [W/m²]. TMY3 has no horizontal infrared radiation: ``ghi_infrared`` is NaN
+        throughout (and never filled). ``source_year`` is the year of every record's date.
+        ``location`` comes from the header: station name, state, USAF number as
+        ``station_id``, latitude, longitude, elevation and time zone; ``data_type`` is
+        ``"TMY3"``.
+
+    Raises
+    ------
+    ValueError
+        For an invalid ``year``/``max_gap``, a file pvlib cannot parse, records that are not
+        on the hour, duplicate hours, or a leap-day mismatch between the file and ``year``.
+    TypeError
+        For arguments of the wrong type.
+    FileNotFoundError
+        If the path does not exist.
+    ImportError
+        If pvlib is not installed.
+
+    Notes
+    -----
+    pvlib's index labels every record by the *end* of its hour (``24:00`` of 31 December
+    becomes 00:00 of the next year), and it moves every 29 February onto 1 March, which also
+    puts the ``24:00`` record of 28 February of a leap source year (e.g. Greensboro's
+    February 1996) one day late. This function therefore takes the hours from the file's own
+    ``Date (MM/DD/YYYY)`` and ``Time (HH:MM)`` columns, which pvlib passes through: the
+    record's start is date + time - 1 h.
+    """
+    year, max_gap = _check_year_and_gap(year, max_gap)
+    file = _existing_file(path, "TMY3")
+    pvlib = _require_pvlib("reading TMY3 files")
+    try:
+        try:
+            raw, meta = pvlib.iotools.read_tmy3(file, map_variables=True, encoding="utf-8-sig")
+        except UnicodeDecodeError:
+            raw, meta = pvlib.iotools.read_tmy3(file, map_variables=True, encoding="latin-1")
+    except (ValueError, KeyError, IndexError) as exc:
+        raise ValueError(f"cannot read TMY3 file {os.fspath(path)!r}: {exc}") from exc
+    if len(raw) == 0:
+        raise ValueError(f"TMY3 file {os.fspath(path)!r} has no data rows")
+    start = _tmy3_hour_start(raw, os.fspath(path))
+    location = Location(
+        name=str(meta["Name"]).strip().strip('"').strip(),
+        latitude=float(meta["latitude"]),
+        longitude=float(meta["longitude"]),
+        altitude=float(meta["altitude"]),
+        tz_offset=float(meta["TZ"]),
+        state=str(meta.get("State", "")).strip(),
+        station_id=str(meta.get("USAF", "")).strip(),
+        data_type="TMY3",
+    )
+    values = {}
+    for name in WEATHER_COLUMNS:
+        if name not in _TMY3_FIELDS:
+            values[name] = np.full(len(raw), np.nan)
+            continue
+        column, factor = _TMY3_FIELDS[name]
+        field = raw[column].to_numpy(dtype=float)
+        with np.errstate(invalid="ignore"):
+            values[name] = np.where(field > _TMY3_MISSING, field * factor, np.nan)
+    times = pd.DataFrame({"month": start.month, "day": start.day, "hour": start.hour + 1})
+    return _assemble(
+        times,
+        values,
+        np.asarray(start.year, dtype=int),
+        location,
+        year,
+        max_gap,
+        kind="TMY3",
+    )
+
+
+def read_weather(
+    path_or_name: str | os.PathLike[str],
+    year: int = 2021,
+    max_gap: int = 6,
+) -> Weather:
+    """Read a weather file with the reader its name calls for.
+
+    Parameters
+    ----------
+    path_or_name : str or path-like
+        A bundled name (see :func:`bundled_weather`) or a path ending (in any case) in
+        ``.epw`` or ``.epw.gz`` (:func:`read_epw`), ``.tm2`` (TMY2, :func:`read_tmy2`) or
+        ``.csv`` (TMY3, :func:`read_tmy3`).
+    year : int, default 2021
+        Calendar year onto which all records are re-labelled. [-]
+    max_gap : int, default 6
+        Longest run of missing values that is filled by linear interpolation. [h]
+
+    Returns
+    -------
+    Weather
+        As the chosen reader returns it (hour-beginning index in local standard time, the
+        columns of :data:`WEATHER_COLUMNS`).
+
+    Raises
+    ------
+    ValueError
+        For a name that is neither bundled nor ends in an accepted suffix (the message names
+        the path, its suffix and the accepted ones), or as the chosen reader raises.
+    TypeError
+        If ``path_or_name`` is not a str or path-like.
+    """
+    if not isinstance(path_or_name, str | os.PathLike):
+        raise TypeError(
+            "path_or_name must be a str or path-like, got "
+            f"{type(path_or_name).__name__} {path_or_name!r}"
+        )
+    if isinstance(path_or_name, str) and _bundled_name(path_or_name):
+        return read_epw(path_or_name, year=year, max_gap=max_gap)
+    text = os.fspath(path_or_name)
+    name = Path(text).name.lower()
+    if name.endswith((".epw", ".epw.gz")):
+        return read_epw(path_or_name, year=year, max_gap=max_gap)
+    if name.endswith(".tm2"):
+        return read_tmy2(path_or_name, year=year, max_gap=max_gap)
+    if name.endswith(".csv"):
+        return read_tmy3(path_or_name, year=year, max_gap=max_gap)
+    suffixes = Path(name).suffixes
+    suffix = "".join(suffixes[-2:]) if name.endswith(".gz") else "".join(suffixes[-1:])
+    accepted = ", ".join(f"{end} ({kind})" for end, kind in _WEATHER_SUFFIXES)
+    raise ValueError(
+        f"weather file {text!r} has suffix {suffix or '(none)'!r}; expected one of {accepted}, "
+        f"or a bundled name {bundled_weather()}"
+    )
 
 
 def sun_position(weather: Weather) -> pd.DataFrame:
@@ -541,6 +834,87 @@ def _require_pvlib(purpose: str) -> ModuleType:
     return pvlib
 
 
+def _check_year_and_gap(year: int, max_gap: int) -> tuple[int, int]:
+    """Validate the ``year`` and ``max_gap`` arguments of the readers."""
+    if isinstance(year, bool) or not isinstance(year, int | np.integer):
+        raise TypeError(f"year must be an int, got {type(year).__name__} {year!r}")
+    if not 1 <= int(year) <= 9999:
+        raise ValueError(f"year must be in 1..9999, got {year!r}")
+    if isinstance(max_gap, bool) or not isinstance(max_gap, int | np.integer):
+        raise TypeError(f"max_gap must be an int [h], got {type(max_gap).__name__} {max_gap!r}")
+    if max_gap < 0:
+        raise ValueError(f"max_gap must be >= 0 [h], got {max_gap!r}")
+    return int(year), int(max_gap)
+
+
+def _existing_file(path: str | os.PathLike[str], kind: str) -> Path:
+    """Check that ``path`` names an existing file of format ``kind``."""
+    if not isinstance(path, str | os.PathLike):
+        raise TypeError(f"path must be a str or path-like, got {type(path).__name__} {path!r}")
+    file = Path(path)
+    if not file.is_file():
+        raise FileNotFoundError(f"{kind} file not found: {os.fspath(path)!r}")
+    return file
+
+
+def _assemble(
+    times: pd.DataFrame,
+    values: dict[str, np.ndarray],
+    source_year: np.ndarray,
+    location: Location,
+    year: int,
+    max_gap: int,
+    kind: str,
+) -> Weather:
+    """Build a :class:`Weather` from per-record values (missing already NaN), in file order.
+
+    ``times`` has the records' ``month``, ``day`` and hour-ending ``hour`` (1-24).
+    """
+    index = _hour_beginning_index(times, year, location.tz, kind=kind)
+    data = pd.DataFrame({name: values[name] for name in WEATHER_COLUMNS}, index=index)
+    years = pd.Series(np.asarray(source_year, dtype=int), index=index, name="source_year")
+    order = np.argsort(index.asi8, kind="stable")
+    data = data.iloc[order]
+    years = years.iloc[order]
+    data.index = pd.DatetimeIndex(data.index, freq="infer")
+    years.index = data.index
+    missing = data.isna()
+    data = _fill_short_gaps(data, max_gap)
+    filled = missing & data.notna()
+    return Weather(data=data, location=location, source_year=years, filled=filled)
+
+
+def _tmy3_hour_start(raw: pd.DataFrame, path: str) -> pd.DatetimeIndex:
+    """Start of the hour of every TMY3 record (naive, local standard time).
+
+    Built from the file's date and hour-ending time columns (``24:00`` and, in SolarAnywhere
+    files, ``00:00`` end the day), not from pvlib's index (see :func:`read_tmy3`).
+    """
+    try:
+        date = pd.to_datetime(raw["Date (MM/DD/YYYY)"].astype(str).str.strip(), format="%m/%d/%Y")
+        clock = raw["Time (HH:MM)"].astype(str).str.strip().str.split(":", n=1, expand=True)
+        hours = clock[0].astype(int).to_numpy()
+        minutes = clock[1].astype(int).to_numpy()
+    except (KeyError, ValueError) as exc:
+        raise ValueError(f"TMY3 file {path!r} has an invalid date or time: {exc}") from exc
+    off_hour = np.flatnonzero(minutes != 0)
+    if len(off_hour):
+        first = int(off_hour[0])
+        raise ValueError(
+            f"TMY3 file {path!r} has a record at {raw['Date (MM/DD/YYYY)'].iloc[first]} "
+            f"{raw['Time (HH:MM)'].iloc[first]} that is not on the hour; only hourly files "
+            "are supported"
+        )
+    stamp = pd.DatetimeIndex(date) + pd.to_timedelta(hours, unit="h")
+    return stamp - pd.Timedelta(hours=1)
+
+
+def _bundled_name(text: str) -> str:
+    """File name of the bundled weather file ``text`` names, or "" if it names none."""
+    key = text.strip().lower().replace(" ", "_").replace("-", "_")
+    return BUNDLED_EPW.get(key, "")
+
+
 def _resolve(path_or_name: str | os.PathLike[str]) -> tuple[Path | None, str]:
     """Return (filesystem path or None, bundled file name or "") for ``path_or_name``."""
     if not isinstance(path_or_name, str | os.PathLike):
@@ -548,10 +922,8 @@ def _resolve(path_or_name: str | os.PathLike[str]) -> tuple[Path | None, str]:
             "path_or_name must be a str or path-like, got "
             f"{type(path_or_name).__name__} {path_or_name!r}"
         )
-    if isinstance(path_or_name, str):
-        key = path_or_name.strip().lower().replace(" ", "_").replace("-", "_")
-        if key in BUNDLED_EPW:
-            return None, BUNDLED_EPW[key]
+    if isinstance(path_or_name, str) and _bundled_name(path_or_name):
+        return None, _bundled_name(path_or_name)
     path = Path(path_or_name)
     if path.exists():
         return path, ""
@@ -597,26 +969,32 @@ def _text(raw: IO[bytes], gzipped: bool) -> Iterator[IO[str]]:
             yield text
 
 
-def _hour_beginning_index(raw: pd.DataFrame, year: int, tz: timezone) -> pd.DatetimeIndex:
-    """Build the hour-beginning index of the EPW records, all re-labelled onto ``year``."""
+def _hour_beginning_index(
+    raw: pd.DataFrame, year: int, tz: timezone, kind: str = "EPW"
+) -> pd.DatetimeIndex:
+    """Build the hour-beginning index of hour-ending records, all re-labelled onto ``year``.
+
+    ``raw`` has the ``month``, ``day`` and ``hour`` (1-24, hour ending) of every record;
+    ``kind`` names the file format in error messages.
+    """
     month = raw["month"].to_numpy(dtype=int)
     day = raw["day"].to_numpy(dtype=int)
     hour = raw["hour"].to_numpy(dtype=int)
     if len(hour) == 0:
-        raise ValueError("EPW file has no data rows")
+        raise ValueError(f"{kind} file has no data rows")
     bad = (hour < 1) | (hour > 24)
     if bad.any():
-        raise ValueError(f"EPW field hour must be in 1..24, got {int(hour[bad][0])}")
+        raise ValueError(f"{kind} field hour must be in 1..24, got {int(hour[bad][0])}")
     leap_rows = (month == 2) & (day == 29)
     if leap_rows.any() and not calendar.isleap(year):
         raise ValueError(
-            f"year={year} is not a leap year but the EPW file has 29 February; "
+            f"year={year} is not a leap year but the {kind} file has 29 February; "
             "choose a leap year (e.g. 2020)"
         )
     spans_leap_day = ((month == 2) & (day == 28)).any() and ((month == 3) & (day == 1)).any()
     if calendar.isleap(year) and not leap_rows.any() and spans_leap_day:
         raise ValueError(
-            f"year={year} is a leap year but the EPW file has no 29 February, which would "
+            f"year={year} is a leap year but the {kind} file has no 29 February, which would "
             "leave a 24 h hole in the index; choose a non-leap year (e.g. 2021)"
         )
     try:
@@ -624,12 +1002,12 @@ def _hour_beginning_index(raw: pd.DataFrame, year: int, tz: timezone) -> pd.Date
             pd.DataFrame({"year": year, "month": month, "day": day, "hour": hour - 1})
         )
     except ValueError as exc:
-        raise ValueError(f"EPW file has an invalid month/day for year={year}: {exc}") from exc
+        raise ValueError(f"{kind} file has an invalid month/day for year={year}: {exc}") from exc
     index = pd.DatetimeIndex(naive).tz_localize(tz)
     if index.has_duplicates:
         first = index[index.duplicated()][0]
         raise ValueError(
-            f"EPW file has more than one record for {first} (hour-beginning); only hourly "
+            f"{kind} file has more than one record for {first} (hour-beginning); only hourly "
             "files are supported"
         )
     return index
