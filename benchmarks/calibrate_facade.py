@@ -49,7 +49,12 @@ from lookupmpc.control import LookupController, OnlineMPC, RuleController
 from lookupmpc.optimize import minimize
 from lookupmpc.optimize.base import ControlBounds, OptimizerSettings
 from lookupmpc.simulate import compare, simulate
-from lookupmpc.weather import facade_disturbances, glazing_transmitted, read_epw, solar_on_surface
+from lookupmpc.weather import (
+    facade_disturbances,
+    glazing_transmitted,
+    read_weather,
+    solar_on_surface,
+)
 
 #: Published figures: name -> (value, weight). Savings and shares in percent, energy in kWh/m².
 #: Weights: one percentage point of any figure counts the same; the baseline's kWh/m² counts
@@ -113,6 +118,8 @@ class Setting:
     #: Hours by which the weather is applied late (1: each TMY record, an average over the
     #: hour *ending* at its stamp, applied to the hour *starting* there). [h]
     weather_lag: int = 0
+    #: Bundled weather name or an EPW, TMY2 or TMY3 CSV path (``read_weather``).
+    weather: str = "san_francisco"
 
     def model_parameters(self) -> dict[str, float]:
         """The :class:`FacadeParameters` overrides of this setting."""
@@ -128,8 +135,8 @@ class Setting:
         return out
 
 
-_WEATHER: dict[tuple[str, float], pd.DataFrame] = {}
-_SOLAR: dict[tuple[str, float], pd.DataFrame] = {}
+_WEATHER: dict[tuple[str, str, float], pd.DataFrame] = {}
+_SOLAR: dict[tuple[str, str, float], pd.DataFrame] = {}
 
 
 def gains_schedule(
@@ -143,11 +150,11 @@ def gains_schedule(
 
 
 def disturbances(setting: Setting) -> pd.DataFrame:
-    """Hourly disturbances of the setting (San Francisco TMY3)."""
-    key = (setting.sky_model, float(setting.albedo))
+    """Hourly disturbances of the setting (default: the bundled San Francisco TMY3)."""
+    key = (setting.weather, setting.sky_model, float(setting.albedo))
     if key not in _WEATHER:
-        weather = read_epw("san_francisco")
-        sky, albedo = key
+        weather = read_weather(setting.weather)
+        _, sky, albedo = key
         frame = facade_disturbances(weather, model=sky, albedo=albedo)
         _WEATHER[key] = frame[["temp_air", "direct_solar", "diffuse_solar"]]
         _SOLAR[key] = solar_on_surface(weather, 90.0, 180.0, albedo=albedo, model=sky)
@@ -314,6 +321,7 @@ def calibrate(
     start_weekday: int | None = None,
     step: float = 0.2,
     objective: Any = loss,
+    weather: str = "san_francisco",
 ) -> tuple[dict[str, float], float, int]:
     """GPS Hooke-Jeeves over the normalized parameters ``names`` (each in [0, 1]).
 
@@ -336,7 +344,9 @@ def calibrate(
         out = np.empty(x.shape[0])
         for r, z in enumerate(x):
             try:
-                setting = Setting(values_of(z), sky_model, weekdays_only, start_weekday)
+                setting = Setting(
+                    values_of(z), sky_model, weekdays_only, start_weekday, weather=weather
+                )
                 f = objective(figures(setting, grid_spacing=grid_spacing))
             except (ValueError, FloatingPointError):
                 f = float("inf")
@@ -389,6 +399,7 @@ def screen(
     out: str = "",
     grid_spacing: bool = True,
     start_weekday: int | None = None,
+    weather: str = "san_francisco",
 ) -> list[dict[str, Any]]:
     """Space-filling prescreen for multi-start: a Latin hypercube of ``samples`` points.
 
@@ -410,7 +421,8 @@ def screen(
         }
         for sky, weekdays in options:
             try:
-                fig = figures(Setting(values, sky, weekdays, start_weekday), grid_spacing)
+                setting = Setting(values, sky, weekdays, start_weekday, weather=weather)
+                fig = figures(setting, grid_spacing)
                 f = loss(fig)
             except (ValueError, FloatingPointError):
                 fig, f = {}, float("inf")
@@ -700,6 +712,12 @@ def main() -> None:
     parser.add_argument("--stats", action="store_true", help="optimum and clipping statistics")
     parser.add_argument("--periods", action="store_true", help="end uses per MPC period")
     parser.add_argument(
+        "--weather",
+        default="",
+        help="weather of every run: a bundled name or an EPW, TMY2 (.tm2) or TMY3 (.csv) path"
+        " (default: the bundled San Francisco TMY3)",
+    )
+    parser.add_argument(
         "--summarize", default="", help="a --samples output: how often the order is reached"
     )
     parser.add_argument(
@@ -752,14 +770,12 @@ def main() -> None:
     if args.start_weekday:
         day = None if args.start_weekday == "calendar" else int(args.start_weekday)
         setting = dataclasses.replace(setting, start_weekday=day)
+    if args.weather:
+        setting = dataclasses.replace(setting, weather=args.weather)
     fixed = dict(item.split("=") for item in args.fix.split(",") if item)
     if fixed:
-        setting = Setting(
-            {**setting.values, **{k: float(v) for k, v in fixed.items()}},
-            setting.sky_model,
-            setting.weekdays_only,
-            setting.start_weekday,
-        )
+        values = {**setting.values, **{k: float(v) for k, v in fixed.items()}}
+        setting = dataclasses.replace(setting, values=values)
     if args.evaluate:
         t0 = time.perf_counter()
         fig = figures(setting)
@@ -811,6 +827,7 @@ def main() -> None:
             args.out,
             grid_spacing=not args.no_grid_spacing,
             start_weekday=setting.start_weekday,
+            weather=setting.weather,
         )
         for r in records[:5]:
             print(f"loss {r['loss']:.1f} sky {r['sky_model']} weekdays_only {r['weekdays_only']}")
@@ -832,8 +849,11 @@ def main() -> None:
             start_weekday=setting.start_weekday,
             step=args.step,
             objective=OBJECTIVES[args.objective],
+            weather=setting.weather,
         )
-        fig = figures(Setting(values, sky, weekdays, setting.start_weekday))
+        fig = figures(
+            Setting(values, sky, weekdays, setting.start_weekday, weather=setting.weather)
+        )
         print(json.dumps({k: round(v, 4) for k, v in values.items()}))
         print_figures(fig)
         if args.objective != "sse":

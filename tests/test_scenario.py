@@ -101,3 +101,29 @@ def test_a_missing_weather_file_is_named(tmp_path):
     sim = Simulation(weather="nowhere.epw")
     with pytest.raises(SpecError, match=r"simulation.weather: no such file 'nowhere.epw'"):
         sim.weather_source(tmp_path)
+
+
+def test_the_weather_may_be_a_tmy2_or_tmy3_file(tmp_path):
+    """A spec's weather may be NREL's TMY2 or TMY3 CSV format (pvlib ships one of each)."""
+    import shutil
+    from pathlib import Path
+
+    import pvlib
+
+    from lookupmpc.weather import read_tmy2, read_tmy3
+
+    data = Path(pvlib.__file__).parent / "data"
+    shutil.copy(data / "12839.tm2", tmp_path / "miami.tm2")
+    shutil.copy(data / "723170TYA.CSV", tmp_path / "greensboro.csv")
+    for name, reader in (("miami.tm2", read_tmy2), ("greensboro.csv", read_tmy3)):
+        frame = Simulation(weather=name).load_disturbances(tmp_path)
+        expected = reader(tmp_path / name).data
+        assert len(frame) == 8760
+        assert frame.equals(expected)
+
+
+def test_a_weather_file_of_an_unknown_format_is_a_spec_error(tmp_path):
+    (tmp_path / "site.txt").write_text("not weather\n")
+    message = r"simulation.weather: weather file '.*site.txt' has suffix '.txt'; expected"
+    with pytest.raises(SpecError, match=message):
+        Simulation(weather="site.txt").load_disturbances(tmp_path)

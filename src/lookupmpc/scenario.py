@@ -9,7 +9,7 @@ whose spec has a ``[simulation]`` table simulates from the CLI (``lookupmpc simu
 TOML layout (every key optional but ``kpis`` for comparisons)::
 
     [simulation]
-    weather = "san_francisco"       # bundled name or EPW path relative to the spec
+    weather = "san_francisco"       # bundled name, or EPW/TMY2/TMY3 path relative to the spec
     disturbances = "room:disturbances"   # "module:function"(weather, **parameters) -> DataFrame
     period = ["2021-01-01", "2021-12-31"]   # inclusive days
     hours = [8, 18]                 # hours counted by the KPIs, first <= hour < last
@@ -115,7 +115,8 @@ class Simulation:
     Attributes
     ----------
     weather : str
-        Bundled weather name or EPW path (relative to the spec's folder).
+        Bundled weather name, or the path (relative to the spec's folder) of an EPW
+        (``.epw``, ``.epw.gz``), TMY2 (``.tm2``) or TMY3 CSV (``.csv``) file.
     disturbances : str, optional
         ``"module:function"``: ``function(weather, **disturbance_parameters) -> DataFrame`` of
         the plant's disturbances over time (default: the weather's own columns, ``temp_air``
@@ -245,7 +246,7 @@ class Simulation:
 
     # ------------------------------------------------------------------ building the study
     def weather_source(self, base_dir: Path | None) -> str:
-        """The weather as :func:`lookupmpc.weather.read_epw` takes it (bundled or a path)."""
+        """The weather as :func:`lookupmpc.weather.read_weather` takes it (bundled or a path)."""
         from .weather import bundled_weather
 
         if self.weather in bundled_weather():
@@ -263,9 +264,13 @@ class Simulation:
     def load_disturbances(self, base_dir: Path | None = None) -> pd.DataFrame:
         """The disturbance time series of the study (from the weather)."""
         from .models.python import resolve_reference
-        from .weather import read_epw
+        from .weather import read_weather
 
-        weather = read_epw(self.weather_source(base_dir))
+        source = self.weather_source(base_dir)
+        try:
+            weather = read_weather(source)
+        except ValueError as exc:
+            raise SpecError(f"simulation.weather: {exc}") from exc
         if self.disturbances is None:
             return weather.data.copy()
         func = resolve_reference(self.disturbances, "simulation.disturbances", base_dir)

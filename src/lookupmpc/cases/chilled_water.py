@@ -81,9 +81,9 @@ PLAN_HOUR = 22
 # ---------------------------------------------------------------------------- disturbances
 @functools.lru_cache(maxsize=4)
 def _annual(weather: str) -> pd.DataFrame:
-    from ..weather import read_epw
+    from ..weather import read_weather
 
-    w = read_epw(weather)
+    w = read_weather(weather)
     data = w.data
     index = pd.DatetimeIndex(data.index)
     frame = pd.DataFrame(

@@ -214,7 +214,8 @@ def run_study(
     grid : mapping, optional
         Steps of a reduced sub-problem grid.
     weather : str
-        Bundled TMY name or EPW path.
+        Bundled TMY name, or an EPW, TMY2 or TMY3 CSV path
+        (:func:`lookupmpc.weather.read_weather`).
 
     Returns
     -------

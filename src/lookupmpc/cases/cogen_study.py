@@ -73,9 +73,9 @@ def annual_demands(weather: str = "chicago", seed: int = SEED) -> pd.DataFrame:
         Indexed by hour (local standard time): ``temp_air`` [°C], ``elec_demand``,
         ``heating_demand``, ``cooling_demand`` [kW], ``price`` [USD/kWh], ``month``.
     """
-    from ..weather import read_epw
+    from ..weather import read_weather
 
-    w = read_epw(weather)
+    w = read_weather(weather)
     temp = np.asarray(w.data["temp_air"], dtype=float)
     index = pd.DatetimeIndex(w.data.index)
     rng = np.random.default_rng(seed)

@@ -117,7 +117,8 @@ def run_study(
     Parameters
     ----------
     weather : str
-        Bundled weather name or EPW path.
+        Bundled weather name, or an EPW, TMY2 or TMY3 CSV path
+        (:func:`lookupmpc.weather.read_weather`).
     budgets : sequence of int
         Most points of each adaptive grid (one refinement to the largest; each budget's
         grid is the last one of its path that fits).

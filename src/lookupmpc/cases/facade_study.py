@@ -103,7 +103,8 @@ def annual_disturbances(
     Parameters
     ----------
     weather : str
-        Bundled weather name or EPW path.
+        Bundled weather name, or an EPW, TMY2 or TMY3 CSV path
+        (:func:`lookupmpc.weather.read_weather`).
     surface_azimuth : float
         Window azimuth from north, clockwise (180 = south). [°]
     sky_model : str
@@ -123,9 +124,9 @@ def annual_disturbances(
         ``sky_model``, weighted by the glazing's incidence-angle modifier ``iam_b0``, times
         ``solar_scale``) and ``internal_gains`` [W/m² floor].
     """
-    from ..weather import Weather, facade_disturbances, read_epw
+    from ..weather import Weather, facade_disturbances, read_weather
 
-    w = weather if isinstance(weather, Weather) else read_epw(weather)
+    w = weather if isinstance(weather, Weather) else read_weather(weather)
     frame = facade_disturbances(w, surface_azimuth=surface_azimuth, model=sky_model, iam_b0=iam_b0)
     frame = frame[["temp_air", "direct_solar", "diffuse_solar"]].copy()
     frame[["direct_solar", "diffuse_solar"]] *= solar_scale
@@ -161,7 +162,8 @@ def run_study(table: LookupTable | None = None, weather: str = "san_francisco") 
     table : LookupTable, optional
         The facade table (solved with :func:`lookupmpc.solve` if not given).
     weather : str
-        Bundled weather name or EPW path.
+        Bundled weather name, or an EPW, TMY2 or TMY3 CSV path
+        (:func:`lookupmpc.weather.read_weather`).
     """
     seconds: dict[str, float] = {}
     optimization = facade.problem()
