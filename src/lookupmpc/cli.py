@@ -577,7 +577,11 @@ def study(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
     weather: Annotated[
         str | None,
-        typer.Option("--weather", help="Bundled weather name or EPW file (default: the study's)."),
+        typer.Option(
+            "--weather",
+            help="Bundled weather name, or an EPW, TMY2 (.tm2) or TMY3 (.csv) file"
+            " (default: the study's).",
+        ),
     ] = None,
     controllers: Annotated[
         str | None,
