@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from lookupmpc.optimize import OptimizerSettings, minimize
-from lookupmpc.optimize.base import ControlBounds
+from lookupmpc.optimize.base import STATUS_MAX_EVALUATIONS, ControlBounds
 from lookupmpc.optimize.expanding import expanding_search
 from lookupmpc.optimize.kink import MIN_GAIN, kink_directions, kink_search
 from lookupmpc.optimize.multistart import stall_search_of
@@ -140,3 +140,48 @@ def test_auto_means_the_kink_search_for_two_controls(settings, m, expected) -> N
 def test_unknown_stall_search_names_the_field() -> None:
     with pytest.raises(ValueError, match=r"optimizer\.stall_search.*'kink'.*'cut'"):
         stall_search_of(OptimizerSettings(stall_search="cut"), 2)
+
+
+def _kinked3(x: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """``tests/analytic.py`` kinked3 at a = 0.4 + 0.1 k, b = 0.05, c = 1.6, d = 0.5."""
+    a = 0.4 + 0.1 * (point % 3)
+    x1, x2, x3 = x[:, 0], x[:, 1], x[:, 2]
+    return (
+        np.abs(x1 - a)
+        + 2 * np.abs(x2 - x1 - 0.05)
+        + np.abs(x1 + x2 + x3 - 1.6)
+        + 0.1 * (x3 - 0.5) ** 2
+    )
+
+
+BOX3 = ControlBounds(
+    lower=np.array([0.0, -0.5, -1.5]),
+    upper=np.array([1.0, 1.5, 3.0]),
+    initial=np.zeros(3),
+    step=np.array([0.1, 0.3, 0.05]),
+)
+
+
+@pytest.mark.parametrize(
+    ("fun", "box", "search"), [(valley, BOX, "kink"), (_kinked3, BOX3, "bundle")]
+)
+def test_max_evaluations_caps_the_stall_search_too(fun, box, search) -> None:
+    # the most one round of a stall search may spend beyond the budget (measured: 29 for the
+    # kink search's poll, candidates, line search and restarted pattern search; 29 for the
+    # cutting-plane search's cuts and line search)
+    overrun = 32
+    n = 6
+    plain = minimize(fun, n, box, OptimizerSettings(stall_search="none"))
+    free = minimize(fun, n, box, OptimizerSettings(stall_search=search))
+    cap = int(plain.nfev.max()) + 10  # room for a little stall search after GPS
+    capped = minimize(fun, n, box, OptimizerSettings(stall_search=search, max_evaluations=cap))
+    stopped = capped.status == STATUS_MAX_EVALUATIONS
+    assert stopped.any()
+    assert np.all(free.nfev[stopped] > cap)  # uncapped, these spend more than the cap
+    assert np.all(capped.nfev[stopped] >= cap)
+    assert np.all(capped.nfev <= cap + overrun)
+    assert not capped.success[stopped].any()
+    assert all("max_evaluations" in capped.message[i] for i in np.flatnonzero(stopped))
+    # the others finished their stall search within the budget, as without it
+    np.testing.assert_array_equal(capped.nfev[~stopped], free.nfev[~stopped])
+    assert np.all(capped.fun <= plain.fun)  # the stall search's steps so far are kept

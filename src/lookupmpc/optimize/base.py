@@ -109,7 +109,10 @@ class OptimizerSettings:
     max_evaluations : int, optional
         GenOpt's ``MaxIte``: cap on model evaluations (simulations) per start and point, cache
         hits not counted. Checked where an exploration ends, so a point may overrun it by at
-        most 2 m evaluations; the point's status is then ``max_evaluations``. None: no cap.
+        most 2 m evaluations; the point's status is then ``max_evaluations``. The stall search
+        after the pattern search spends only what the starts left of ``n_starts *
+        max_evaluations``, checked before each of its rounds (an overrun of one round, some
+        tens of evaluations); a point it stops so is ``max_evaluations`` too. None: no cap.
     stall_search : str
         What follows the GPS search of each point (off the GPS mesh: a departure from
         GenOpt): ``"kink"`` the kink-line search of :mod:`lookupmpc.optimize.kink` (descent

@@ -179,6 +179,7 @@ def bundle_search(
     f: NDArray[np.float64],
     rounds: int = 40,
     max_cuts: int | None = None,
+    budget: NDArray[np.int64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """Improve the points ``x`` (n, m) where a pattern search stopped; see the module text.
 
@@ -194,6 +195,10 @@ def bundle_search(
         Most line searches per problem.
     max_cuts : int, optional
         Most cuts per descent direction (default ``4 m``).
+    budget : ndarray of int, shape (n,), optional
+        Evaluations each problem may still spend (``max_evaluations`` less what the pattern
+        search spent); a problem stops at the first cut or round that finds its budget
+        spent, so it may overrun it by one round's evaluations. None: no cap.
 
     Returns
     -------
@@ -217,6 +222,11 @@ def bundle_search(
     delta = RADIUS * DIFF
 
     evaluate = counted_evaluator(fun, lower, upper, nfev)  # clipped to the box
+    left = np.full(n, np.iinfo(np.int64).max) if budget is None else np.asarray(budget)
+
+    def within(rows: NDArray[np.intp]) -> NDArray[np.intp]:
+        """The problems among ``rows`` with evaluations left in their budget."""
+        return rows[nfev[rows] < left[rows]]
 
     def gradients(
         at: NDArray[np.float64], fat: NDArray[np.float64], who: NDArray[np.intp]
@@ -247,7 +257,7 @@ def bundle_search(
         low = at <= lower + tol
         return np.eye(m)[None] * (up.astype(float) - low.astype(float))[:, :, None]
 
-    active = np.flatnonzero(np.isfinite(f))
+    active = within(np.flatnonzero(np.isfinite(f)))
     last_step = np.full(n, 16.0 * h)  # step length of the last line search [scaled units]
     cut_s = np.zeros((n, width, m))
     cut_ok = np.zeros((n, width), dtype=bool)
@@ -257,6 +267,7 @@ def bundle_search(
         cut_ok[active, 0] = np.isfinite(cut_s[active, 0]).all(axis=1)
         active = active[cut_ok[active, 0]]
     for _ in range(rounds):
+        active = within(active)
         if not active.size:
             break
         # -- find a descent direction per active problem (cuts until descent or stationary)
@@ -265,6 +276,9 @@ def bundle_search(
         found = np.zeros(n, dtype=bool)
         searching = active.copy()
         while searching.size:
+            searching = within(searching)  # a spent budget: no direction, the point stops
+            if not searching.size:
+                break
             g, lam_keep[searching] = min_norm_point(
                 cut_s[searching], cut_ok[searching], cone(x[searching]), lam0=lam_keep[searching]
             )

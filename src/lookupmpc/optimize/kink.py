@@ -136,6 +136,7 @@ def kink_search(
     x: NDArray[np.float64],
     f: NDArray[np.float64],
     rounds: int = ROUNDS,
+    budget: NDArray[np.int64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
     """Improve the points ``x`` (n, m) where a pattern search stopped; see the module text.
 
@@ -157,6 +158,11 @@ def kink_search(
         Start points and their objective values (+inf: not searched).
     rounds : int
         Most rounds per problem.
+    budget : ndarray of int, shape (n,), optional
+        Evaluations each problem may still spend (``max_evaluations`` less what the pattern
+        search spent): a round starts only where some are left, so a problem may overrun
+        its budget by one round (poll, line search and restarted pattern search). None: no
+        cap.
 
     Returns
     -------
@@ -184,6 +190,7 @@ def kink_search(
         options={**settings.options, "mesh_expansion": True},
     )
     evaluate = counted_evaluator(fun, lower, upper, nfev)
+    left = np.full(n, np.iinfo(np.int64).max) if budget is None else np.asarray(budget)
     offsets = np.concatenate([np.diag(h), -np.diag(h)])  # the poll's steps, (2 m, m)
 
     def searchable(rows: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -193,6 +200,7 @@ def kink_search(
 
     active = searchable(np.arange(n))
     for _ in range(rounds):
+        active = active[nfev[active] < left[active]]
         if not active.size:
             break
         k = active.size

@@ -22,6 +22,8 @@ from numpy.typing import NDArray
 
 from lookupmpc.optimize._mesh import Mesh, check_bounds, check_settings, option_bool
 from lookupmpc.optimize.base import (
+    STATUS_CONVERGED,
+    STATUS_MAX_EVALUATIONS,
     BatchObjective,
     BatchResult,
     ControlBounds,
@@ -144,18 +146,33 @@ def multistart_hooke_jeeves(
         result = best_of_starts(result, n, n_starts)
     stall = stall_search_of(settings, len(bounds.lower))
     if stall != "none":
+        # max_evaluations caps a point's evaluations in all: the stall search may spend what
+        # its starts left of n_starts * max_evaluations
+        budget = None
+        if settings.max_evaluations is not None:
+            budget = n_starts * int(settings.max_evaluations) - result.nfev
         if stall == "bundle":
-            x, f, nfev = bundle_search(fun, bounds, result.x, result.fun)
+            x, f, nfev = bundle_search(fun, bounds, result.x, result.fun, budget=budget)
         else:
-            x, f, nfev = kink_search(fun, bounds, settings, expanding_search, result.x, result.fun)
+            x, f, nfev = kink_search(
+                fun, bounds, settings, expanding_search, result.x, result.fun, budget=budget
+            )
+        status = result.status.copy()
+        message = list(result.message)
+        spent = np.zeros(n, dtype=bool)
+        if budget is not None:
+            spent = (nfev > 0) & (nfev >= budget) & (status == STATUS_CONVERGED)
+            status[spent] = STATUS_MAX_EVALUATIONS
+            for i in np.flatnonzero(spent):
+                message[i] = "max_evaluations reached in the stall search"
         result = BatchResult(
             x=x,
             fun=f,
             nfev=result.nfev + nfev,
             nit=result.nit,
-            success=result.success,
-            message=result.message,
-            status=result.status,
+            success=result.success & ~spent,
+            message=message,
+            status=status,
         )
     return result
 
