@@ -582,8 +582,9 @@ def screen_summary(records: list[dict[str, Any]]) -> dict[str, Any]:
     and for both, how many of those also keep June's MPC savings within 5 points of the
     published 26.6 %, the best March lookup savings among them, the most figures within 5
     points of any sample and of the ordered ones (of the targets every sample has: 10
-    without Table 4), and per 4-point band of MPC's March - December difference the lowest
-    June MPC savings of its samples.
+    without Table 4), per 4-point band of MPC's March - December difference the lowest
+    June MPC savings of its samples, and a linear fit of that difference and of June's MPC
+    savings on the standardized parameters (which levers move them).
     """
     figs = [r["figures"] for r in records if r.get("figures")]
     fig = {k: np.array([f[k] for f in figs]) for k in ("lookup_mar", "lookup_dec", "mpc_mar")}
@@ -622,7 +623,25 @@ def screen_summary(records: list[dict[str, Any]]) -> dict[str, Any]:
         if ordered.any()
         else None,
         "lowest June MPC savings by MPC March - December band [points]": bands,
+        "linear fit on the normalized parameters [points per standard deviation]": {
+            "MPC March - December": _linear_fit(records, gap_mpc),
+            "June MPC savings": _linear_fit(records, fig["mpc_jun"]),
+        },
     }
+
+
+def _linear_fit(records: list[dict[str, Any]], y: np.ndarray) -> dict[str, Any]:
+    """Least squares of ``y`` on the samples' standardized parameters: R² and the slopes."""
+    rows = [r for r in records if r.get("figures")]
+    names = [n for n in RANGES if all(n in r["values"] for r in rows)]
+    x = np.array([[r["values"][n] for n in names] for r in rows])
+    z = (x - x.mean(axis=0)) / np.where(x.std(axis=0) > 0, x.std(axis=0), 1.0)
+    ok = np.isfinite(y)
+    a = np.c_[z[ok], np.ones(ok.sum())]
+    coef = np.linalg.lstsq(a, y[ok], rcond=None)[0]
+    r2 = 1.0 - float(np.var(y[ok] - a @ coef) / np.var(y[ok]))
+    slopes = sorted(zip(names, coef[:-1], strict=True), key=lambda t: -abs(t[1]))
+    return {"R2": round(r2, 2), "slopes": {n: round(float(c), 1) for n, c in slopes}}
 
 
 def period_breakdown(setting: Setting) -> pd.DataFrame:
