@@ -50,3 +50,31 @@ def test_feasibility_penalizes_the_period_order_with_its_margin(cal) -> None:
     sse = cal.FEASIBLE_SSE_WEIGHT * (fig["mpc_mar"] - 72.2) ** 2
     assert cal.feasibility_loss(fig) == pytest.approx(cal.FEASIBLE_WEIGHT * short**2 + sse)
     assert cal.OBJECTIVES["feasibility"] is cal.feasibility_loss
+
+
+def test_screen_summary_counts_the_ordered_samples(cal) -> None:
+    names = list(cal.RANGES)
+
+    def record(i: int, mar: float, dec: float, jun_mpc: float) -> dict:
+        fig = _published(cal)
+        fig.update(lookup_mar=mar, lookup_dec=dec, mpc_mar=mar + 8, mpc_dec=dec + 6)
+        fig["mpc_jun"] = jun_mpc
+        values = {n: float(i + k % 3) for k, n in enumerate(names)}
+        return {"figures": fig, "values": values}
+
+    records = [
+        record(0, 64.0, 62.0, 40.0),  # ordered, June MPC 13.4 points off
+        record(1, 64.0, 62.0, 28.0),  # ordered and June within 5 points: the one to count
+        record(2, 58.0, 62.0, 27.0),  # December above March
+        record(3, 60.0, 66.0, 30.0),
+        {"figures": {}, "values": {}},  # a failed sample: not counted
+    ]
+    summary = cal.screen_summary(records)
+    assert summary["samples"] == 4
+    assert summary["March >= December, lookup"] == 0.5
+    assert summary["March >= December, both"] == 0.5
+    assert summary["ordered, lowest June MPC savings"] == 28.0
+    assert summary["ordered and June MPC within 5 points"] == 1
+    assert summary["their best March lookup savings"] == 64.0
+    # sample 1: every figure within 5 points (June's MPC 28 is 1.4 off the published 26.6)
+    assert summary["most figures within 5 points, ordered samples"] == len(cal.TARGETS)
