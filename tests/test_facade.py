@@ -99,6 +99,20 @@ def test_the_case_problem_is_table_2():
     )
 
 
+def test_table_4_sizes_with_its_gains_axis():
+    """Table 4's grid sizes (1152 / 2048 / 6272) with the 8-value gains axis they imply."""
+    sizes = [
+        facade.problem(
+            direct_step=s, diffuse_step=s, solar_max=m, gains_values=facade.GAINS_VALUES_TABLE4
+        ).n_points
+        for s, m in ((400, 800), (200, 600), (100, 600))
+    ]
+    assert sizes == [1152, 2048, 6272]
+    gains = facade.problem(gains_values=8).conditions[3].values
+    assert gains[0] == 2.0 and gains[-1] == 18.0 and len(gains) == 8
+    np.testing.assert_allclose(np.diff(gains), 16.0 / 7.0)
+
+
 def test_baseline_rule_of_section_4_1_5():
     u = facade.baseline_rule(np.array([5.0, 12.0, 17.0, 22.0, 25.0]))
     np.testing.assert_allclose(u["u_shading"], [0, 0, 0.375, 0.75, 0.75])

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from ..optimize.base import OptimizerSettings
 from ..problem import Condition, Control, Problem
 from ..scenario import Simulation
@@ -26,10 +28,19 @@ __all__ = ["FACADE_OUTPUTS", "FacadeParameters", "baseline_rule", "facade_model"
 MODEL_FUNCTION = "lookupmpc.cases.facade_model:facade_model"
 
 
+#: Values of the internal-gains axis (2-18 W/m², evenly spaced): Table 2's 5 (step 4,
+#: inferred: 2880 = 16 x 6 x 6 x 5) and the 8 that Table 4's grid sizes imply (1152, 2048 and
+#: 6272 are 9, 16 and 49 solar combinations times 128 = 16 ambient x 8 gains values).
+GAINS_VALUES, GAINS_VALUES_TABLE4 = 5, 8
+
+
 def conditions(
-    direct_step: float = 200.0, diffuse_step: float = 200.0, solar_max: float = 1000.0
+    direct_step: float = 200.0,
+    diffuse_step: float = 200.0,
+    solar_max: float = 1000.0,
+    gains_values: int = GAINS_VALUES,
 ) -> tuple[Condition, ...]:
-    """The conditions grid (Table 2); the solar steps and maximum vary in the Table 4 study."""
+    """The conditions grid (Table 2); the solar axes and the gains axis vary in Table 4's."""
     return (
         Condition.from_range("temp_air", 0, 30, 2, "degC", "Ambient dry-bulb temperature"),
         Condition.from_range(
@@ -48,11 +59,9 @@ def conditions(
             "W m-2",
             "Diffuse solar irradiance on the window",
         ),
-        Condition.from_range(
+        Condition(
             "internal_gains",
-            2,
-            18,
-            4,
+            tuple(float(v) for v in np.linspace(2.0, 18.0, gains_values)),
             "W m-2",
             "Heat gains from people and plug loads per floor area",
         ),
@@ -90,6 +99,7 @@ def problem(
     diffuse_step: float = 200.0,
     solar_max: float = 1000.0,
     optimizer: OptimizerSettings | None = None,
+    gains_values: int = GAINS_VALUES,
     **parameters: Any,
 ) -> Problem:
     """The facade lookup-table problem.
@@ -100,6 +110,9 @@ def problem(
         Grid spacing of direct and diffuse solar. [W/m²]
     solar_max : float
         Upper end of both solar axes. [W/m²]
+    gains_values : int
+        Number of evenly spaced values of the internal-gains axis from 2 to 18 W/m²
+        (:data:`GAINS_VALUES`: Table 2's 5; :data:`GAINS_VALUES_TABLE4`: Table 4's 8). [-]
     optimizer : OptimizerSettings, optional
         Default: lookupmpc's robust default GPS Hooke-Jeeves (:class:`OptimizerSettings`
         defaults: rotating poll, mesh divider 4, 6 step reductions from the controls' step
@@ -129,7 +142,7 @@ def problem(
             " massless south office zone held at 22 °C, minimizing heating + cooling + lighting"
             " energy per floor area."
         ),
-        conditions=conditions(direct_step, diffuse_step, solar_max),
+        conditions=conditions(direct_step, diffuse_step, solar_max, gains_values),
         controls=CONTROLS,
         model=model,
         objective="total_power",

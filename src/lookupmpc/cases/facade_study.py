@@ -193,12 +193,16 @@ def grid_spacing_study(
     spacings: Sequence[float] = (400.0, 200.0, 100.0),
     weather: str = "san_francisco",
     period: str = "six_weeks",
+    gains_values: int = facade.GAINS_VALUES,
 ) -> list[dict[str, Any]]:
     """Table 4: solve the facade grid at several solar spacings and measure the capture.
 
     The solar axes run to 800 W/m² at spacing 400 and to 600 W/m² otherwise, as in Table 4.
     Savings and captured fraction are over the three periods (``period="six_weeks"``, as in
-    the dissertation) or the full year (``period="year"``).
+    the dissertation) or the full year (``period="year"``). ``gains_values`` is the number of
+    values of the internal-gains axis: Table 2's 5 by default, or the 8 that Table 4's grid
+    sizes imply (:data:`lookupmpc.cases.facade.GAINS_VALUES_TABLE4`: 1152 / 2048 / 6272
+    points).
 
     Returns
     -------
@@ -222,7 +226,12 @@ def grid_spacing_study(
     rows = []
     for spacing in spacings:
         solar_max = 800.0 if spacing >= 400 else 600.0
-        problem = facade.problem(direct_step=spacing, diffuse_step=spacing, solar_max=solar_max)
+        problem = facade.problem(
+            direct_step=spacing,
+            diffuse_step=spacing,
+            solar_max=solar_max,
+            gains_values=gains_values,
+        )
         t0 = time.perf_counter()
         table = solve(problem)
         solve_seconds = time.perf_counter() - t0
