@@ -479,23 +479,30 @@ def print_figures(fig: Mapping[str, float]) -> None:
     print(f"loss {loss(fig):.2f}, feasibility_loss {feasibility_loss(fig):.2f}")
 
 
+#: The figures of the one-at-a-time tables (``--sensitivity``, ``--structural``), without
+#: Table 4's.
+HEADLINE = [
+    "baseline_year",
+    "baseline_heating",
+    "baseline_cooling",
+    "baseline_lighting",
+    "lookup_year",
+    "lookup_mar",
+    "mpc_mar",
+    "lookup_jun",
+    "mpc_jun",
+    "lookup_dec",
+    "mpc_dec",
+    "lookup_six",
+    "mpc_six",
+    "captured_jun",
+    "captured_six",
+]
+
+
 def sensitivity(setting: Setting, rel: float = 0.2) -> pd.DataFrame:
     """One-at-a-time: each parameter -/+ ``rel`` of its range, the headline figures."""
-    keys = [
-        "baseline_year",
-        "baseline_heating",
-        "baseline_cooling",
-        "baseline_lighting",
-        "lookup_year",
-        "lookup_mar",
-        "mpc_mar",
-        "lookup_jun",
-        "mpc_jun",
-        "lookup_dec",
-        "mpc_dec",
-        "captured_jun",
-        "captured_six",
-    ]
+    keys = HEADLINE
     rows = {}
     base = figures(setting, grid_spacing=False)
     rows["(calibrated)"] = {k: base[k] for k in keys}
@@ -535,19 +542,7 @@ def structural_variants(setting: Setting) -> pd.DataFrame:
     ``M = 0``). Table 4 is left out; ``loss`` and ``feasibility`` are therefore without its
     terms.
     """
-    keys = [
-        "baseline_year",
-        "lookup_year",
-        "lookup_mar",
-        "mpc_mar",
-        "lookup_jun",
-        "mpc_jun",
-        "lookup_dec",
-        "mpc_dec",
-        "lookup_six",
-        "mpc_six",
-        "captured_jun",
-    ]
+    keys = HEADLINE
     variants: dict[str, Setting] = {"(calibrated)": setting}
     for albedo in (0.0, 0.1, 0.35):
         variants[f"albedo {albedo:g}"] = dataclasses.replace(setting, albedo=albedo)

@@ -48,7 +48,7 @@ import calendar
 import gzip
 import io
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import timedelta, timezone
@@ -393,15 +393,8 @@ def read_tmy2(
         station_id=str(meta.get("WBAN", "")).strip(),
         data_type="TMY2",
     )
-    values = {}
-    for name in WEATHER_COLUMNS:
-        if name not in _TMY2_FIELDS:
-            values[name] = np.full(len(raw), np.nan)
-            continue
-        column, factor, code = _TMY2_FIELDS[name]
-        field = raw[column].to_numpy(dtype=float)
-        with np.errstate(invalid="ignore"):
-            values[name] = np.where(field < code, field * factor, np.nan)
+    fields = {name: spec[:2] for name, spec in _TMY2_FIELDS.items()}
+    values = _converted(raw, fields, lambda field, name: field < _TMY2_FIELDS[name][2])
     return _assemble(
         raw[["month", "day", "hour"]],
         values,
@@ -493,15 +486,7 @@ def read_tmy3(
         station_id=str(meta.get("USAF", "")).strip(),
         data_type="TMY3",
     )
-    values = {}
-    for name in WEATHER_COLUMNS:
-        if name not in _TMY3_FIELDS:
-            values[name] = np.full(len(raw), np.nan)
-            continue
-        column, factor = _TMY3_FIELDS[name]
-        field = raw[column].to_numpy(dtype=float)
-        with np.errstate(invalid="ignore"):
-            values[name] = np.where(field > _TMY3_MISSING, field * factor, np.nan)
+    values = _converted(raw, _TMY3_FIELDS, lambda field, name: field > _TMY3_MISSING)
     times = pd.DataFrame({"month": start.month, "day": start.day, "hour": start.hour + 1})
     return _assemble(
         times,
@@ -822,6 +807,29 @@ def glazing_transmitted(
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def _converted(
+    raw: pd.DataFrame,
+    fields: dict[str, tuple[str, float]],
+    valid: Callable[[np.ndarray, str], np.ndarray],
+) -> dict[str, np.ndarray]:
+    """The :data:`WEATHER_COLUMNS` of a parsed TMY file, in this module's units.
+
+    ``fields`` maps a column to its field of ``raw`` and the factor to this module's unit;
+    values where ``valid(field, column)`` is false (missing codes) and the columns the format
+    lacks are NaN.
+    """
+    values = {}
+    for name in WEATHER_COLUMNS:
+        if name not in fields:
+            values[name] = np.full(len(raw), np.nan)
+            continue
+        column, factor = fields[name]
+        field = raw[column].to_numpy(dtype=float)
+        with np.errstate(invalid="ignore"):
+            values[name] = np.where(valid(field, name), field * factor, np.nan)
+    return values
 
 
 def _require_pvlib(purpose: str) -> ModuleType:

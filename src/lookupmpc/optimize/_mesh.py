@@ -540,6 +540,20 @@ def counted_evaluator(
     return evaluate
 
 
+def within_budget(
+    nfev: NDArray[np.int64], budget: NDArray[np.int64] | None
+) -> Callable[[NDArray[np.intp]], NDArray[np.intp]]:
+    """``within(rows)``: the problems among ``rows`` whose ``nfev`` is still below ``budget``.
+
+    The stall searches' cap (``max_evaluations`` less what the pattern search spent, see
+    :func:`lookupmpc.optimize.multistart.multistart_hooke_jeeves`); ``budget=None``: no cap.
+    """
+    if budget is None:
+        return lambda rows: rows
+    left = np.asarray(budget)
+    return lambda rows: rows[nfev[rows] < left[rows]]
+
+
 def finer_levels(
     settings: OptimizerSettings, skip: int, keep: int, **changes: Any
 ) -> OptimizerSettings:

@@ -36,7 +36,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from lookupmpc.optimize._mesh import counted_evaluator
+from lookupmpc.optimize._mesh import counted_evaluator, within_budget
 from lookupmpc.optimize.base import BatchObjective, ControlBounds
 
 __all__ = ["STALL_SEARCHES", "bundle_search", "min_norm_point"]
@@ -222,11 +222,7 @@ def bundle_search(
     delta = RADIUS * DIFF
 
     evaluate = counted_evaluator(fun, lower, upper, nfev)  # clipped to the box
-    left = np.full(n, np.iinfo(np.int64).max) if budget is None else np.asarray(budget)
-
-    def within(rows: NDArray[np.intp]) -> NDArray[np.intp]:
-        """The problems among ``rows`` with evaluations left in their budget."""
-        return rows[nfev[rows] < left[rows]]
+    within = within_budget(nfev, budget)
 
     def gradients(
         at: NDArray[np.float64], fat: NDArray[np.float64], who: NDArray[np.intp]

@@ -53,7 +53,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from lookupmpc.optimize._mesh import Mesh, counted_evaluator, finer_levels
+from lookupmpc.optimize._mesh import Mesh, counted_evaluator, finer_levels, within_budget
 from lookupmpc.optimize.base import BatchObjective, BatchResult, ControlBounds, OptimizerSettings
 
 __all__ = ["MIN_GAIN", "ROUNDS", "kink_directions", "kink_search"]
@@ -190,7 +190,7 @@ def kink_search(
         options={**settings.options, "mesh_expansion": True},
     )
     evaluate = counted_evaluator(fun, lower, upper, nfev)
-    left = np.full(n, np.iinfo(np.int64).max) if budget is None else np.asarray(budget)
+    within = within_budget(nfev, budget)
     offsets = np.concatenate([np.diag(h), -np.diag(h)])  # the poll's steps, (2 m, m)
 
     def searchable(rows: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -200,7 +200,7 @@ def kink_search(
 
     active = searchable(np.arange(n))
     for _ in range(rounds):
-        active = active[nfev[active] < left[active]]
+        active = within(active)
         if not active.size:
             break
         k = active.size
